@@ -1,0 +1,87 @@
+//! The [`Agent`] trait: acts on encoded information states and learns from transitions.
+
+use std::path::Path;
+
+use crate::error::Result;
+use crate::info_state::InfoState;
+use crate::space::BoxSpace;
+
+/// Whether an action is for collecting experience or for evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActMode {
+    /// Training: sample from the exploration policy.
+    Explore,
+    /// Evaluation: the deterministic (mean) action.
+    Deterministic,
+}
+
+/// One delayed-env transition `(h, a, r, h')`, with the raw information states beside
+/// the features (agents such as RLRD or DATS need the action buffer itself).
+#[derive(Clone, Copy, Debug)]
+pub struct Transition<'a> {
+    /// The encoded information state the action was taken on.
+    pub obs: &'a [f32],
+    /// The information state itself.
+    pub info: &'a InfoState,
+    /// The action taken.
+    pub action: &'a [f32],
+    /// The delayed reward.
+    pub reward: f64,
+    /// The encoded next information state.
+    pub next_obs: &'a [f32],
+    /// The next information state itself.
+    pub next_info: &'a InfoState,
+    /// The episode ended in a terminal state: do not bootstrap.
+    pub terminated: bool,
+    /// The episode was cut short: bootstrap from `next_obs`.
+    pub truncated: bool,
+}
+
+/// Named scalars an update reports, e.g. `("losses/qf1", 0.3)`.
+pub type Metrics = Vec<(String, f64)>;
+
+/// A learning agent. The trainer calls [`Agent::observe`] on every transition (the
+/// warm-up's random ones included) and [`Agent::update`] a set number of times per step
+/// after the warm-up.
+pub trait Agent: Send {
+    /// Chooses an action for the encoded information state `obs`.
+    fn act(&mut self, obs: &[f32], info: &InfoState, mode: ActMode) -> Result<Vec<f32>>;
+
+    /// Records a transition (typically into a [`crate::replay::ReplayBuffer`]).
+    fn observe(&mut self, transition: &Transition<'_>) -> Result<()>;
+
+    /// One learning step; returns metrics to log (empty if there is nothing to learn yet).
+    fn update(&mut self) -> Result<Metrics>;
+
+    /// Writes everything needed to resume into the folder `dir` (which exists).
+    fn save(&self, dir: &Path) -> Result<()>;
+
+    /// Restores what [`Agent::save`] wrote into `dir`.
+    fn load(&mut self, dir: &Path) -> Result<()>;
+}
+
+/// What an agent is built for.
+#[derive(Clone, Debug)]
+#[non_exhaustive]
+pub struct AgentContext {
+    /// The length of the encoder's feature vectors.
+    pub obs_dim: usize,
+    /// The env's action space.
+    pub action_space: BoxSpace,
+    /// The most actions an information state can hold.
+    pub max_delay: usize,
+    /// The agent's own seed, from the run's seed tree.
+    pub seed: u64,
+}
+
+impl AgentContext {
+    /// A context for the given feature size, action space, delay bound and seed.
+    pub fn new(obs_dim: usize, action_space: BoxSpace, max_delay: usize, seed: u64) -> Self {
+        Self {
+            obs_dim,
+            action_space,
+            max_delay,
+            seed,
+        }
+    }
+}

@@ -1,0 +1,40 @@
+//! Delay models: the random process that decides, at each step, which state reaches the agent.
+//!
+//! A [`DelayModel`] only draws events; [`crate::delayed_env::DelayedEnv`] applies them to
+//! the information state, so every model shares the paper's bookkeeping of states,
+//! actions and rewards.
+
+mod constant;
+mod random_dropping;
+
+pub use constant::{ConstantDelay, ConstantDelaySpec};
+pub use random_dropping::{RandomDropping, RandomDroppingSpec};
+
+use rand::RngCore;
+
+/// What reaches the agent at one time step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DelayEvent {
+    /// The state `s_{t-delay}` arrives (and with it the reward `r_{t-delay-1}`).
+    /// A state no newer than the one already held counts as [`DelayEvent::Drop`].
+    Receive {
+        /// Its age `t - j` on arrival; at most [`DelayModel::max_delay`].
+        delay: usize,
+    },
+    /// Nothing arrives: the held state stays, the delay grows by one up to the cap,
+    /// and at the cap the action window slides (the paper's third case).
+    Drop,
+}
+
+/// A random process of observation delays (the `z_t` of the paper's RDDMDP).
+pub trait DelayModel: Send {
+    /// The largest delay this model can produce, `d_I + d_M` for random dropping.
+    fn max_delay(&self) -> usize;
+
+    /// Starts an episode and returns the initial delay: the number of actions taken
+    /// before the first state `s_0` reaches the agent (the `c_i` fill).
+    fn reset(&mut self, rng: &mut dyn RngCore) -> usize;
+
+    /// Draws the event at the next time step, given the current delay `z_{t-1}`.
+    fn next(&mut self, current_delay: usize, rng: &mut dyn RngCore) -> DelayEvent;
+}

@@ -1,0 +1,45 @@
+//! deer's backend-free core: spaces, environments, delay models and the delayed-env
+//! wrapper, information states, the encoder and agent traits, specs and their registry,
+//! the replay buffer and the training loop.
+//!
+//! This crate has no neural-network dependency: an env or delay plugin built on it
+//! compiles in seconds. See `ARCHITECTURE.md` at the repository root for the map.
+
+pub mod agent;
+pub mod delay;
+pub mod delayed_env;
+pub mod encoder;
+pub mod env;
+pub mod error;
+pub mod identity_encoder;
+pub mod index_env;
+pub mod info_state;
+pub mod metrics;
+pub mod progress;
+pub mod random_agent;
+pub mod registry;
+pub mod replay;
+pub mod rng;
+pub mod run_dir;
+pub mod run_spec;
+pub mod space;
+pub mod spec;
+pub mod spec_file;
+pub mod time_limit;
+pub mod trace;
+pub mod trainer;
+
+pub use agent::{ActMode, Agent, AgentContext, Metrics, Transition};
+pub use delay::{DelayEvent, DelayModel};
+pub use delayed_env::{DelayedEnv, DelayedStep, FillPolicy};
+pub use encoder::{Encoder, EncoderContext};
+pub use env::{Env, Step};
+pub use error::{Error, Result};
+pub use info_state::InfoState;
+pub use run_spec::RunSpec;
+pub use space::BoxSpace;
+pub use spec::{AgentSpec, DelaySpec, EncoderSpec, EnvSpec};
+pub use time_limit::TimeLimit;
+
+#[doc(hidden)]
+pub use inventory;

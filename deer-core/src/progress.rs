@@ -1,0 +1,75 @@
+//! [`Progress`]: an `indicatif` bar on a terminal, plain lines otherwise.
+
+use std::io::IsTerminal;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Reports training progress: steps/s, the last eval return and the ETA.
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    total: u64,
+    plain_every: u64,
+    enabled: bool,
+}
+
+impl Progress {
+    /// A reporter for `total` steps; silent when `enabled` is false, a bar when stderr is
+    /// a terminal, else a plain line every tenth of the run.
+    pub fn new(total: u64, enabled: bool) -> Self {
+        let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
+            let bar = ProgressBar::new(total);
+            let style = ProgressStyle::with_template(
+                "{bar:30.cyan/blue} {pos}/{len} steps | {per_sec} | eval {msg} | ETA {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+            bar.set_style(style);
+            bar.set_message("-");
+            bar
+        });
+        Self {
+            bar,
+            total,
+            plain_every: (total / 10).max(1),
+            enabled,
+        }
+    }
+
+    /// Reports that `step` steps are done at `sps` steps/s, with the last eval return.
+    pub fn update(&self, step: u64, sps: f64, last_eval: Option<f64>) {
+        let eval = last_eval.map_or_else(|| "-".to_string(), |r| format!("{r:.1}"));
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(step);
+                bar.set_message(eval);
+            }
+            None if self.enabled && (step % self.plain_every == 0 || step == self.total) => {
+                let eta = if sps > 0.0 {
+                    (self.total - step) as f64 / sps
+                } else {
+                    0.0
+                };
+                eprintln!(
+                    "step {step}/{} | {sps:.0} steps/s | eval {eval} | ETA {eta:.0}s",
+                    self.total
+                );
+            }
+            None => {}
+        }
+    }
+
+    /// Prints a line without breaking the bar.
+    pub fn println(&self, line: &str) {
+        match &self.bar {
+            Some(bar) => bar.println(line),
+            None if self.enabled => eprintln!("{line}"),
+            None => {}
+        }
+    }
+
+    /// Clears the bar.
+    pub fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}

@@ -1,0 +1,130 @@
+//! [`RunDir`]: a run's output folder and the files in it.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The folder `{runs_dir}/{run_name}/` and its files. It is always a new folder: when the
+/// name is taken a suffix `-1`, `-2`, ... is added, so no earlier run is ever overwritten.
+#[derive(Clone, Debug)]
+pub struct RunDir {
+    path: PathBuf,
+}
+
+impl RunDir {
+    /// Creates a fresh folder for `name` under `runs_dir`.
+    pub fn create(runs_dir: &Path, name: &str) -> Result<Self> {
+        std::fs::create_dir_all(runs_dir).map_err(|e| Error::io(runs_dir, e))?;
+        for attempt in 0..10_000u32 {
+            let dir_name = if attempt == 0 {
+                name.to_string()
+            } else {
+                format!("{name}-{attempt}")
+            };
+            let path = runs_dir.join(dir_name);
+            match std::fs::create_dir(&path) {
+                Ok(()) => return Ok(Self { path }),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => return Err(Error::io(path, e)),
+            }
+        }
+        Err(Error::Other(format!(
+            "too many runs named `{name}` in {}",
+            runs_dir.display()
+        )))
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// `spec.toml`: the fully resolved spec.
+    pub fn spec_path(&self) -> PathBuf {
+        self.path.join("spec.toml")
+    }
+
+    /// `metrics.csv`.
+    pub fn metrics_path(&self) -> PathBuf {
+        self.path.join("metrics.csv")
+    }
+
+    /// `summary.json`.
+    pub fn summary_path(&self) -> PathBuf {
+        self.path.join("summary.json")
+    }
+
+    /// `checkpoint/`: the agent's last checkpoint.
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.path.join("checkpoint")
+    }
+
+    /// Writes `contents` to `path` atomically (a temporary file renamed over it), so a
+    /// crash never leaves a half-written file in place of a good one.
+    pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, contents).map_err(|e| Error::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    }
+
+    /// Writes the summary.
+    pub fn write_summary(&self, summary: &Summary) -> Result<()> {
+        let json = serde_json::to_vec_pretty(summary).map_err(|e| Error::Other(e.to_string()))?;
+        Self::write_atomic(&self.summary_path(), &json)
+    }
+}
+
+/// One evaluation: true env returns of deterministic episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    /// Agent steps trained when it ran.
+    pub step: u64,
+    /// Mean true return.
+    pub mean: f64,
+    /// Standard deviation of the true returns.
+    pub std: f64,
+    /// Each episode's true return.
+    pub returns: Vec<f64>,
+}
+
+impl EvalResult {
+    /// Summarises `returns` measured at `step`.
+    pub fn new(step: u64, returns: Vec<f64>) -> Self {
+        let n = returns.len().max(1) as f64;
+        let mean = returns.iter().sum::<f64>() / n;
+        let var = returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n;
+        Self {
+            step,
+            mean,
+            std: var.sqrt(),
+            returns,
+        }
+    }
+}
+
+/// `summary.json`: how the run ended and what it reached.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// The run's name.
+    pub run_name: String,
+    /// `"completed"` or `"failed"`.
+    pub status: String,
+    /// The error, for a failed run.
+    pub error: Option<String>,
+    /// Agent steps done.
+    pub steps: u64,
+    /// Training episodes finished.
+    pub episodes: u64,
+    /// Every evaluation, in order.
+    pub evals: Vec<EvalResult>,
+    /// The last evaluation's mean true return.
+    pub final_eval_return: Option<f64>,
+    /// The best evaluation's mean true return.
+    pub best_eval_return: Option<f64>,
+    /// Wall-clock seconds.
+    pub wall_seconds: f64,
+    /// Agent steps per second.
+    pub steps_per_second: f64,
+}

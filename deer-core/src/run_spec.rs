@@ -1,0 +1,239 @@
+//! [`RunSpec`]: one training run, as written in a TOML file.
+
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, AgentContext};
+use crate::delay::ConstantDelaySpec;
+use crate::delayed_env::{DelayedEnv, FillPolicy};
+use crate::encoder::{Encoder, EncoderContext};
+use crate::error::{Error, Result};
+use crate::identity_encoder::IdentityEncoderSpec;
+use crate::random_agent::RandomAgentSpec;
+use crate::registry::PluginKind;
+use crate::rng::derive_seed;
+use crate::spec::{AgentSpec, DelaySpec, EncoderSpec, EnvSpec};
+use crate::spec_file;
+
+/// A whole run: environment, delay, encoder, agent, and the training and evaluation
+/// budgets. Every field but `env` has a default.
+///
+/// ```toml
+/// seed = 0
+/// [env]
+/// type = "pendulum"
+/// [delay]
+/// type = "random_dropping"
+/// d_i = 2
+/// d_m = 4
+/// mu = 0.4
+/// fill = "random"
+/// [encoder]
+/// type = "identity"
+/// [agent]
+/// type = "random"
+/// [train]
+/// total_steps = 5000
+/// [eval]
+/// every = 1000
+/// episodes = 5
+/// ```
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// The root of the run's seed tree (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// The undelayed environment.
+    pub env: Box<dyn EnvSpec>,
+    /// The delay process and its initial action fill (default: constant delay 0).
+    #[serde(default)]
+    pub delay: DelaySection,
+    /// The encoder of information states (default `identity`).
+    #[serde(default = "default_encoder")]
+    pub encoder: Box<dyn EncoderSpec>,
+    /// The agent (default `random`).
+    #[serde(default = "default_agent")]
+    pub agent: Box<dyn AgentSpec>,
+    /// The training budget.
+    #[serde(default)]
+    pub train: TrainSettings,
+    /// Periodic evaluation.
+    #[serde(default)]
+    pub eval: EvalSettings,
+}
+
+/// The `[delay]` table: a delay plugin plus the fill policy shared by all of them.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct DelaySection {
+    /// How the initial actions `c_i` are chosen (default `random`, as in the paper).
+    #[serde(default)]
+    pub fill: FillPolicy,
+    /// The delay model.
+    #[serde(flatten)]
+    pub model: Box<dyn DelaySpec>,
+}
+
+impl Default for DelaySection {
+    fn default() -> Self {
+        Self {
+            fill: FillPolicy::default(),
+            model: Box::new(ConstantDelaySpec { delay: 0 }),
+        }
+    }
+}
+
+fn default_encoder() -> Box<dyn EncoderSpec> {
+    Box::new(IdentityEncoderSpec {})
+}
+
+fn default_agent() -> Box<dyn AgentSpec> {
+    Box::new(RandomAgentSpec {})
+}
+
+/// The training loop's budget (`[train]`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainSettings {
+    /// Agent steps (env steps after each episode's initial fill).
+    pub total_steps: u64,
+    /// Steps of uniform random actions before the agent acts and learns.
+    pub warmup_steps: u64,
+    /// Agent updates per env step after the warm-up.
+    pub updates_per_step: u32,
+    /// Write the agent checkpoint every this many steps (0: only at the end).
+    pub checkpoint_every: u64,
+    /// Log the last update's metrics every this many steps.
+    pub log_every: u64,
+}
+
+impl Default for TrainSettings {
+    fn default() -> Self {
+        Self {
+            total_steps: 10_000,
+            warmup_steps: 1_000,
+            updates_per_step: 1,
+            checkpoint_every: 0,
+            log_every: 1_000,
+        }
+    }
+}
+
+/// Periodic deterministic evaluation (`[eval]`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalSettings {
+    /// Evaluate every this many steps, and at the end (0: only at the end).
+    pub every: u64,
+    /// Episodes per evaluation; their true env returns are averaged.
+    pub episodes: u32,
+}
+
+impl Default for EvalSettings {
+    fn default() -> Self {
+        Self {
+            every: 5_000,
+            episodes: 5,
+        }
+    }
+}
+
+/// The runtime objects a [`RunSpec`] describes, built and checked against each other.
+pub struct RunComponents {
+    /// The delayed training env.
+    pub env: DelayedEnv,
+    /// A second delayed env for evaluation, seeded apart.
+    pub eval_env: DelayedEnv,
+    /// The encoder.
+    pub encoder: Box<dyn Encoder>,
+    /// The agent.
+    pub agent: Box<dyn Agent>,
+}
+
+impl RunSpec {
+    /// Parses a run spec from TOML; `origin` (a path) names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
+        let spec: RunSpec = spec_file::parse(
+            text,
+            origin,
+            &[
+                (Some("env"), PluginKind::Env),
+                (Some("delay"), PluginKind::Delay),
+                (Some("encoder"), PluginKind::Encoder),
+                (Some("agent"), PluginKind::Agent),
+            ],
+        )?;
+        spec.validate()
+            .map_err(|e| Error::spec(format!("{origin}: {e}")))?;
+        Ok(spec)
+    }
+
+    /// Reads and parses a run spec file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The fully resolved spec as TOML (defaults written out), as stored in a run folder.
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self)
+            .map_err(|e| Error::Other(format!("cannot write the spec as TOML: {e}")))
+    }
+
+    /// Checks the budgets for consistency.
+    pub fn validate(&self) -> Result<()> {
+        if self.train.total_steps == 0 {
+            return Err(Error::spec("[train] total_steps must be at least 1"));
+        }
+        if self.eval.episodes == 0 {
+            return Err(Error::spec("[eval] episodes must be at least 1"));
+        }
+        if self.train.log_every == 0 {
+            return Err(Error::spec("[train] log_every must be at least 1"));
+        }
+        Ok(())
+    }
+
+    /// The run's name, `{env}__{agent}__{delay}__s{seed}`.
+    pub fn run_name(&self) -> String {
+        format!(
+            "{}__{}__{}__s{}",
+            self.env.label(),
+            self.agent.label(),
+            self.delay.model.label(),
+            self.seed
+        )
+    }
+
+    /// Builds a delayed env from the spec, with its delay draws seeded by `seed`.
+    pub fn build_delayed_env(&self, seed: u64) -> Result<DelayedEnv> {
+        Ok(DelayedEnv::new(
+            self.env.build()?,
+            self.delay.model.build()?,
+            self.delay.fill,
+            seed,
+        ))
+    }
+
+    /// Builds every component, as a run would (so also what `deer check` does).
+    pub fn build(&self) -> Result<RunComponents> {
+        let env = self.build_delayed_env(derive_seed(self.seed, "train_delay"))?;
+        let eval_env = self.build_delayed_env(derive_seed(self.seed, "eval_delay"))?;
+        let encoder = self.encoder.build(&EncoderContext::new(
+            env.observation_space().clone(),
+            env.action_space().clone(),
+            env.max_delay(),
+        ))?;
+        let agent = self.agent.build(&AgentContext::new(
+            encoder.dim(),
+            env.action_space().clone(),
+            env.max_delay(),
+            derive_seed(self.seed, "agent"),
+        ))?;
+        Ok(RunComponents {
+            env,
+            eval_env,
+            encoder,
+            agent,
+        })
+    }
+}

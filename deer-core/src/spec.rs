@@ -1,0 +1,86 @@
+//! The spec traits: each plugin is a plain-data spec that builds its runtime object.
+//!
+//! Specs are (de)serialized with typetag under a `type` key, so a run is a TOML file of
+//! tables such as `[delay] type = "constant"  delay = 4`. Use [`crate::spec_file`] to
+//! parse them: it checks the `type`s against the [registry](crate::registry) first, for
+//! "did you mean" errors with file positions.
+
+use std::fmt::Debug;
+
+use crate::agent::{Agent, AgentContext};
+use crate::delay::DelayModel;
+use crate::encoder::{Encoder, EncoderContext};
+use crate::env::Env;
+use crate::error::Result;
+use crate::registry::{self, PluginKind};
+
+/// Builds an [`Env`]. Register with `#[typetag::serde(name = "...")]` and
+/// [`register_plugin!`](crate::register_plugin)`(Env, ...)`.
+#[typetag::serde(tag = "type")]
+pub trait EnvSpec: Debug + Send + Sync {
+    /// Builds a fresh environment (with its time limit, if it has one).
+    fn build(&self) -> Result<Box<dyn Env>>;
+
+    /// A short label for run names, e.g. `pendulum`.
+    fn label(&self) -> String {
+        self.typetag_name().to_string()
+    }
+}
+
+/// Builds a [`DelayModel`].
+#[typetag::serde(tag = "type")]
+pub trait DelaySpec: Debug + Send + Sync {
+    /// Builds the model; inconsistent parameters are [`crate::Error::Spec`] errors.
+    fn build(&self) -> Result<Box<dyn DelayModel>>;
+
+    /// A short label for run names, e.g. `const4`.
+    fn label(&self) -> String;
+}
+
+/// Builds an [`Encoder`] for the spaces and delay bound in the context.
+#[typetag::serde(tag = "type")]
+pub trait EncoderSpec: Debug + Send + Sync {
+    /// Builds the encoder.
+    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>>;
+
+    /// A short label for run names.
+    fn label(&self) -> String {
+        self.typetag_name().to_string()
+    }
+}
+
+/// Builds an [`Agent`] for the feature size and action space in the context.
+#[typetag::serde(tag = "type")]
+pub trait AgentSpec: Debug + Send + Sync {
+    /// Builds the agent.
+    fn build(&self, ctx: &AgentContext) -> Result<Box<dyn Agent>>;
+
+    /// A short label for run names, e.g. `sac`.
+    fn label(&self) -> String {
+        self.typetag_name().to_string()
+    }
+}
+
+/// Checks that every plugin in the registry also deserializes through typetag under the
+/// same name (and so was linked in); returns the names that do not.
+pub fn check_registry() -> std::result::Result<(), Vec<String>> {
+    let missing: Vec<String> = registry::plugins()
+        .into_iter()
+        .filter(|p| {
+            let probe = serde_json::json!({ "type": p.name });
+            let err = match p.kind {
+                PluginKind::Env => serde_json::from_value::<Box<dyn EnvSpec>>(probe).err(),
+                PluginKind::Delay => serde_json::from_value::<Box<dyn DelaySpec>>(probe).err(),
+                PluginKind::Encoder => serde_json::from_value::<Box<dyn EncoderSpec>>(probe).err(),
+                PluginKind::Agent => serde_json::from_value::<Box<dyn AgentSpec>>(probe).err(),
+            };
+            err.is_some_and(|e| e.to_string().contains("unknown variant"))
+        })
+        .map(|p| format!("{} `{}`", p.kind, p.name))
+        .collect();
+    if missing.is_empty() {
+        Ok(())
+    } else {
+        Err(missing)
+    }
+}

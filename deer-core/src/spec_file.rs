@@ -1,0 +1,213 @@
+//! Parsing spec files with errors that name the plugin, field and position.
+//!
+//! Parsing takes three passes: TOML syntax; the `type` of each plugin table checked
+//! against the [registry](crate::registry) ("unknown delay `constnt`; did you mean
+//! `constant`?"); then the typed deserialization, whose errors carry toml's line and
+//! column and, for a misspelt field, a suggestion.
+
+use serde::de::DeserializeOwned;
+
+use crate::error::{Error, Result};
+use crate::registry::{self, PluginKind};
+
+/// A plugin table to check before deserializing: its key in the file (`None` for a
+/// file that is itself one plugin table) and its kind.
+pub type PluginTable<'a> = (Option<&'a str>, PluginKind);
+
+/// Parses `text` (from `origin`, a path or name used in messages) into `T`, checking the
+/// `type` of each listed plugin table first.
+pub fn parse<T: DeserializeOwned>(
+    text: &str,
+    origin: &str,
+    tables: &[PluginTable<'_>],
+) -> Result<T> {
+    let root: toml::Table = toml::from_str(text).map_err(|e| {
+        Error::spec(format!(
+            "{origin}: invalid TOML: {}",
+            e.to_string().trim_end()
+        ))
+    })?;
+    for &(key, kind) in tables {
+        let table = match key {
+            None => Some(&root),
+            Some(k) => match root.get(k) {
+                None => continue,
+                Some(toml::Value::Table(t)) => Some(t),
+                Some(other) => {
+                    return Err(Error::spec(format!(
+                        "{origin}: `{k}` must be a table with a `type` (a {kind} plugin), found a {}",
+                        other.type_str()
+                    )));
+                }
+            },
+        };
+        let Some(table) = table else { continue };
+        let place = match key {
+            Some(k) => format!("[{k}]"),
+            None => "the top level".to_string(),
+        };
+        match table.get("type") {
+            Some(toml::Value::String(name)) => {
+                if let Err(msg) = registry::check_known(kind, name) {
+                    let at = line_of_type(text, key)
+                        .map(|l| format!(":{l}"))
+                        .unwrap_or_default();
+                    return Err(Error::spec(format!("{origin}{at}: in {place}: {msg}")));
+                }
+            }
+            Some(other) => {
+                return Err(Error::spec(format!(
+                    "{origin}: in {place}: `type` must be a string naming a {kind} plugin, found a {}",
+                    other.type_str()
+                )));
+            }
+            None => {
+                return Err(Error::spec(format!(
+                    "{origin}: {place} needs a `type`, one of: {}",
+                    registry::names(kind).join(", ")
+                )));
+            }
+        }
+    }
+    toml::from_str(text).map_err(|e| Error::spec(describe(text, origin, &e)))
+}
+
+/// "origin:line: in [table]: message; did you mean ...?" plus the offending line.
+///
+/// Errors inside plugin tables come back from toml pointing at the table's header (typetag
+/// buffers the table); the key is then found by the field name or value the message quotes.
+fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
+    let message = err.message().trim_end();
+    let hint = field_suggestion(message).unwrap_or_default();
+    let Some(span) = err.span() else {
+        return format!("{origin}: {message}{hint}");
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    let mut line = text[..span.start.min(text.len())].matches('\n').count();
+    let header = lines
+        .get(line)
+        .and_then(|l| l.trim().strip_prefix('['))
+        .and_then(|h| h.split(']').next())
+        .map(|h| h.trim().to_string());
+    if let Some(found) = header
+        .as_deref()
+        .and_then(|_| key_line_in_table(&lines, line, message))
+    {
+        line = found;
+    }
+    let table = header.map(|h| format!("in [{h}]: ")).unwrap_or_default();
+    let source = lines.get(line).map(|l| l.trim()).unwrap_or_default();
+    format!(
+        "{origin}:{}: {table}{message}{hint}\n    {source}",
+        line + 1
+    )
+}
+
+/// The line, within the table whose header is at `header_line`, of the key or value the
+/// serde `message` quotes (`unknown field `x``, `integer `-1``, `string "x"`...).
+fn key_line_in_table(lines: &[&str], header_line: usize, message: &str) -> Option<usize> {
+    let quoted = |open: &str, close: char| -> Option<String> {
+        let rest = message.split(open).nth(1)?;
+        rest.split(close).next().map(str::to_string)
+    };
+    let field = quoted("unknown field `", '`');
+    let value = quoted("integer `", '`')
+        .or_else(|| quoted("floating point `", '`'))
+        .or_else(|| quoted("boolean `", '`'))
+        .or_else(|| quoted("string \"", '"').map(|s| format!("\"{s}\"")))
+        .or_else(|| quoted("unknown variant `", '`').map(|s| format!("\"{s}\"")));
+    lines
+        .iter()
+        .enumerate()
+        .skip(header_line + 1)
+        .take_while(|(_, l)| !l.trim_start().starts_with('['))
+        .find(|(_, l)| {
+            let Some((key, val)) = l.split_once('=') else {
+                return false;
+            };
+            match (&field, &value) {
+                (Some(f), _) => key.trim() == f,
+                (None, Some(v)) => val.trim().starts_with(v.as_str()),
+                (None, None) => false,
+            }
+        })
+        .map(|(i, _)| i)
+}
+
+/// The 1-based line of the `type = ...` key inside table `key` (or before any table header
+/// when `key` is `None`).
+fn line_of_type(text: &str, key: Option<&str>) -> Option<usize> {
+    let mut current: Option<String> = None;
+    for (i, line) in text.lines().enumerate() {
+        let trimmed = line.trim();
+        if let Some(header) = trimmed.strip_prefix('[').and_then(|h| h.split(']').next()) {
+            current = Some(header.trim().to_string());
+            continue;
+        }
+        let in_table = current.as_deref() == key;
+        let inline = key.is_some_and(|k| trimmed.starts_with(k) && trimmed.contains("type"));
+        let is_type_key = trimmed.starts_with("type") && trimmed[4..].trim_start().starts_with('=');
+        if (in_table && is_type_key) || (current.is_none() && inline) {
+            return Some(i + 1);
+        }
+    }
+    None
+}
+
+/// "; did you mean `x`?" for serde's "unknown field `y`, expected one of `x`, ..." messages.
+fn field_suggestion(msg: &str) -> Option<String> {
+    let rest = msg.split("unknown field `").nth(1)?;
+    let (field, expected) = rest.split_once('`')?;
+    let candidates: Vec<&str> = expected.split('`').skip(1).step_by(2).collect();
+    registry::suggest(field, candidates).map(|s| format!("; did you mean `{s}`?"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_the_type_line_of_a_table() {
+        let text = "seed = 1\n[env]\ntype = \"pendulum\"\n[delay]\n# c\ntype = \"x\"\n";
+        assert_eq!(line_of_type(text, Some("delay")), Some(6));
+        assert_eq!(line_of_type(text, Some("env")), Some(3));
+        assert_eq!(
+            line_of_type("delay = { type = \"x\" }\n", Some("delay")),
+            Some(1)
+        );
+        assert_eq!(line_of_type("type = \"x\"\n", None), Some(1));
+    }
+
+    #[test]
+    fn errors_inside_plugin_tables_point_at_the_key() {
+        let text = "[env]\ntype = \"index\"\n[delay]\ntype = \"constant\"\ndleay = 3\n";
+        let err: toml::de::Error = toml::from_str::<crate::RunSpec>(text).err().unwrap();
+        let msg = describe(text, "f.toml", &err);
+        assert!(
+            msg.starts_with("f.toml:5: in [delay]: unknown field `dleay`"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("did you mean `delay`?") && msg.ends_with("dleay = 3"),
+            "{msg}"
+        );
+        let text = "[env]\ntype = \"index\"\n[delay]\ntype = \"constant\"\ndelay = -1\n";
+        let err = toml::from_str::<crate::RunSpec>(text).err().unwrap();
+        let msg = describe(text, "f.toml", &err);
+        assert!(
+            msg.starts_with("f.toml:5: in [delay]: invalid value: integer `-1`"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn suggests_a_close_field_name() {
+        let msg = "unknown field `dleay`, expected `delay`";
+        assert_eq!(
+            field_suggestion(msg).as_deref(),
+            Some("; did you mean `delay`?")
+        );
+        let msg = "unknown field `zzz`, expected one of `d_i`, `d_m`, `mu`";
+        assert_eq!(field_suggestion(msg), None);
+    }
+}

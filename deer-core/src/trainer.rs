@@ -1,0 +1,268 @@
+//! The off-policy training loop.
+//!
+//! For each agent step: encode the information state; act (uniformly at random during the
+//! warm-up, then with the agent's exploration policy); step the delayed env; encode the
+//! next information state; hand the transition to the agent; after the warm-up, run
+//! `updates_per_step` updates. Episodes end when the underlying env ends; evaluations run
+//! deterministic episodes on a separate env and report TRUE env returns. Everything random
+//! is seeded from the spec's seed, so the same spec and seed give the same numbers.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::agent::{ActMode, Agent, Metrics, Transition};
+use crate::delayed_env::DelayedEnv;
+use crate::encoder::Encoder;
+use crate::error::{Error, Result};
+use crate::metrics::MetricsWriter;
+use crate::progress::Progress;
+use crate::rng::derive_seed;
+use crate::run_dir::{EvalResult, RunDir, Summary};
+use crate::run_spec::{RunComponents, RunSpec};
+
+/// Where a run writes and whether it shows progress.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// The folder run folders are created in.
+    pub runs_dir: PathBuf,
+    /// Show a progress bar (or plain progress lines when not on a terminal).
+    pub progress: bool,
+}
+
+/// A finished run.
+#[derive(Clone, Debug)]
+pub struct RunOutcome {
+    /// The run's folder.
+    pub run_dir: PathBuf,
+    /// What `summary.json` holds.
+    pub summary: Summary,
+}
+
+/// Builds the spec's components, creates the run folder and trains.
+///
+/// The spec is built (and so checked) before anything is written. A failure during
+/// training is recorded in `summary.json` (`status = "failed"`) beside the metrics
+/// written so far, then returned.
+pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
+    let components = spec.build()?;
+    let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
+    RunDir::write_atomic(&run_dir.spec_path(), spec.to_toml()?.as_bytes())?;
+    let mut metrics = MetricsWriter::create(&run_dir.metrics_path())?;
+    let mut state = LoopState::new(spec, &run_dir);
+    let progress = Progress::new(spec.train.total_steps, options.progress);
+    let result = run_loop(
+        spec,
+        components,
+        &mut state,
+        &mut metrics,
+        &progress,
+        &run_dir,
+    );
+    progress.finish();
+    let flushed = metrics.flush();
+    let summary = state.summary(result.as_ref().err());
+    run_dir.write_summary(&summary)?;
+    result?;
+    flushed?;
+    Ok(RunOutcome {
+        run_dir: run_dir.path().to_path_buf(),
+        summary,
+    })
+}
+
+/// Counters the summary is made from.
+struct LoopState {
+    run_name: String,
+    started: Instant,
+    steps: u64,
+    episodes: u64,
+    evals: Vec<EvalResult>,
+}
+
+impl LoopState {
+    fn new(spec: &RunSpec, run_dir: &RunDir) -> Self {
+        let run_name = run_dir
+            .path()
+            .file_name()
+            .map_or_else(|| spec.run_name(), |n| n.to_string_lossy().into_owned());
+        Self {
+            run_name,
+            started: Instant::now(),
+            steps: 0,
+            episodes: 0,
+            evals: Vec::new(),
+        }
+    }
+
+    fn sps(&self) -> f64 {
+        let secs = self.started.elapsed().as_secs_f64();
+        if secs > 0.0 {
+            self.steps as f64 / secs
+        } else {
+            0.0
+        }
+    }
+
+    fn summary(&self, error: Option<&Error>) -> Summary {
+        Summary {
+            run_name: self.run_name.clone(),
+            status: if error.is_some() {
+                "failed"
+            } else {
+                "completed"
+            }
+            .to_string(),
+            error: error.map(|e| e.to_string()),
+            steps: self.steps,
+            episodes: self.episodes,
+            final_eval_return: self.evals.last().map(|e| e.mean),
+            best_eval_return: self.evals.iter().map(|e| e.mean).reduce(f64::max),
+            evals: self.evals.clone(),
+            wall_seconds: self.started.elapsed().as_secs_f64(),
+            steps_per_second: self.sps(),
+        }
+    }
+}
+
+fn run_loop(
+    spec: &RunSpec,
+    components: RunComponents,
+    state: &mut LoopState,
+    metrics: &mut MetricsWriter,
+    progress: &Progress,
+    run_dir: &RunDir,
+) -> Result<()> {
+    let RunComponents {
+        mut env,
+        mut eval_env,
+        mut encoder,
+        mut agent,
+    } = components;
+    let settings = &spec.train;
+    let mut warmup_rng = ChaCha8Rng::seed_from_u64(derive_seed(spec.seed, "warmup"));
+    let mut info = env.reset(Some(derive_seed(spec.seed, "env")))?;
+    let mut obs = encoder.encode(&info)?;
+    let mut delayed_return = 0.0;
+    let mut last_update = Metrics::new();
+    for step in 1..=settings.total_steps {
+        let warming_up = step <= settings.warmup_steps;
+        let action = if warming_up {
+            env.action_space().sample_f32(&mut warmup_rng)
+        } else {
+            agent.act(&obs, &info, ActMode::Explore)?
+        };
+        let out = env.step(&action)?;
+        let next_obs = encoder.encode(&out.info)?;
+        agent.observe(&Transition {
+            obs: &obs,
+            info: &info,
+            action: &action,
+            reward: out.reward,
+            next_obs: &next_obs,
+            next_info: &out.info,
+            terminated: out.terminated,
+            truncated: out.truncated,
+        })?;
+        delayed_return += out.reward;
+        if !warming_up {
+            for _ in 0..settings.updates_per_step {
+                last_update = agent.update()?;
+            }
+        }
+        state.steps = step;
+        if out.done() {
+            state.episodes += 1;
+            metrics.log(step, "charts/episodic_return", env.episode_return())?;
+            metrics.log(
+                step,
+                "charts/episodic_length",
+                env.episode_env_steps() as f64,
+            )?;
+            metrics.log(step, "charts/delayed_return", delayed_return)?;
+            delayed_return = 0.0;
+            info = env.reset(None)?;
+            obs = encoder.encode(&info)?;
+        } else {
+            info = out.info;
+            obs = next_obs;
+        }
+        if step % settings.log_every == 0 {
+            for (key, value) in &last_update {
+                metrics.log(step, key, *value)?;
+            }
+            metrics.log(step, "time/sps", state.sps())?;
+        }
+        let eval_due = spec.eval.every > 0 && step % spec.eval.every == 0;
+        if eval_due || step == settings.total_steps {
+            let result = evaluate(spec, &mut eval_env, encoder.as_mut(), agent.as_mut(), step)?;
+            metrics.log(step, "eval/return_mean", result.mean)?;
+            metrics.log(step, "eval/return_std", result.std)?;
+            metrics.flush()?;
+            progress.println(&format!(
+                "step {step}: eval return {:.1} ± {:.1} over {} episodes",
+                result.mean,
+                result.std,
+                result.returns.len()
+            ));
+            state.evals.push(result);
+        }
+        let checkpoint_due = settings.checkpoint_every > 0 && step % settings.checkpoint_every == 0;
+        if checkpoint_due || step == settings.total_steps {
+            save_checkpoint(agent.as_ref(), run_dir)?;
+        }
+        progress.update(step, state.sps(), state.evals.last().map(|e| e.mean));
+    }
+    Ok(())
+}
+
+/// Runs the spec's deterministic evaluation episodes; the same seeds every time, so
+/// evaluations along a run are comparable.
+fn evaluate(
+    spec: &RunSpec,
+    env: &mut DelayedEnv,
+    encoder: &mut dyn Encoder,
+    agent: &mut dyn Agent,
+    step: u64,
+) -> Result<EvalResult> {
+    let eval_seed = derive_seed(spec.seed, "eval");
+    env.reseed(derive_seed(eval_seed, "delay"));
+    let mut returns = Vec::with_capacity(spec.eval.episodes as usize);
+    for episode in 0..spec.eval.episodes {
+        let mut info = env.reset(Some(derive_seed(eval_seed, &format!("episode{episode}"))))?;
+        loop {
+            let obs = encoder.encode(&info)?;
+            let action = agent.act(&obs, &info, ActMode::Deterministic)?;
+            let out = env.step(&action)?;
+            if out.done() {
+                break;
+            }
+            info = out.info;
+        }
+        returns.push(env.episode_return());
+    }
+    Ok(EvalResult::new(step, returns))
+}
+
+/// Writes the agent's checkpoint into a fresh folder, then swaps it in, so the last
+/// good checkpoint survives a crash while saving.
+fn save_checkpoint(agent: &dyn Agent, run_dir: &RunDir) -> Result<()> {
+    let final_dir = run_dir.checkpoint_path();
+    let tmp = final_dir.with_extension("tmp");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    agent.save(&tmp)?;
+    let old = final_dir.with_extension("old");
+    if final_dir.exists() {
+        std::fs::rename(&final_dir, &old).map_err(|e| Error::io(&final_dir, e))?;
+    }
+    std::fs::rename(&tmp, &final_dir).map_err(|e| Error::io(&final_dir, e))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+    }
+    Ok(())
+}

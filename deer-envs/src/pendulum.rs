@@ -1,0 +1,208 @@
+//! `pendulum`: gymnasium's Pendulum-v1 (classic control), natively.
+
+use std::f64::consts::PI;
+
+use deer_core::{BoxSpace, Env, EnvSpec, Error, Result, Step, TimeLimit};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Largest angular speed, rad/s (gymnasium `max_speed`).
+const MAX_SPEED: f64 = 8.0;
+/// Largest torque (gymnasium `max_torque`).
+const MAX_TORQUE: f64 = 2.0;
+/// Time step, s.
+const DT: f64 = 0.05;
+/// Pendulum mass.
+const M: f64 = 1.0;
+/// Pendulum length.
+const L: f64 = 1.0;
+
+/// Gymnasium's Pendulum-v1: swing a pendulum up and keep it upright.
+///
+/// Observation `[cos θ, sin θ, θ̇]` in `[-1, 1] × [-1, 1] × [-8, 8]`; action: the torque in
+/// `[-2, 2]` (clipped); reward `-(θ_n² + 0.1 θ̇² + 0.001 u²)` with `θ_n` the angle normalized
+/// to `[-π, π)`; the state starts uniform in `θ ∈ [-π, π]`, `θ̇ ∈ [-1, 1]`; never terminates,
+/// truncated after `max_episode_steps` (200).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PendulumSpec {
+    /// Gravity (gymnasium's `g`, default 10.0).
+    pub g: f64,
+    /// The time limit (gymnasium's registration: 200).
+    pub max_episode_steps: u64,
+}
+
+impl Default for PendulumSpec {
+    fn default() -> Self {
+        Self {
+            g: 10.0,
+            max_episode_steps: 200,
+        }
+    }
+}
+
+#[typetag::serde(name = "pendulum")]
+impl EnvSpec for PendulumSpec {
+    fn build(&self) -> Result<Box<dyn Env>> {
+        if !self.g.is_finite() {
+            return Err(Error::spec(format!(
+                "pendulum: g = {} must be finite",
+                self.g
+            )));
+        }
+        Ok(Box::new(TimeLimit::new(
+            Pendulum::new(self.g),
+            self.max_episode_steps,
+        )))
+    }
+}
+
+deer_core::register_plugin!(
+    Env,
+    "pendulum",
+    "gymnasium Pendulum-v1 natively: obs [cos θ, sin θ, θ̇], torque in [-2, 2], 200 steps"
+);
+
+/// The Pendulum-v1 dynamics (without the time limit; [`PendulumSpec`] adds it).
+#[derive(Clone, Debug)]
+pub struct Pendulum {
+    g: f64,
+    theta: f64,
+    theta_dot: f64,
+    rng: ChaCha8Rng,
+    observation_space: BoxSpace,
+    action_space: BoxSpace,
+}
+
+impl Pendulum {
+    /// A pendulum under gravity `g`.
+    pub fn new(g: f64) -> Self {
+        let high = vec![1.0, 1.0, MAX_SPEED];
+        Self {
+            g,
+            theta: 0.0,
+            theta_dot: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            observation_space: BoxSpace::new(high.iter().map(|h| -h).collect(), high, vec![3])
+                .expect("constant bounds are valid"),
+            action_space: BoxSpace::uniform(-MAX_TORQUE, MAX_TORQUE, 1)
+                .expect("constant bounds are valid"),
+        }
+    }
+
+    /// The physical state `(θ, θ̇)`.
+    pub fn state(&self) -> (f64, f64) {
+        (self.theta, self.theta_dot)
+    }
+
+    /// Sets the physical state, e.g. to start from a state another simulator produced.
+    pub fn set_state(&mut self, theta: f64, theta_dot: f64) {
+        self.theta = theta;
+        self.theta_dot = theta_dot;
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        // gymnasium returns float32 observations: round as it does.
+        [self.theta.cos(), self.theta.sin(), self.theta_dot]
+            .iter()
+            .map(|&v| f64::from(v as f32))
+            .collect()
+    }
+}
+
+/// The angle wrapped to `[-π, π)`, as gymnasium's `angle_normalize`.
+fn angle_normalize(x: f64) -> f64 {
+    (x + PI).rem_euclid(2.0 * PI) - PI
+}
+
+impl Env for Pendulum {
+    fn observation_space(&self) -> &BoxSpace {
+        &self.observation_space
+    }
+
+    fn action_space(&self) -> &BoxSpace {
+        &self.action_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        self.theta = self.rng.random_range(-PI..=PI);
+        self.theta_dot = self.rng.random_range(-1.0..=1.0);
+        Ok(self.observation())
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        self.action_space.check_len(action, "pendulum action")?;
+        // gymnasium clips the float32 action, then computes in float64.
+        let u = f64::from(action[0].clamp(-MAX_TORQUE as f32, MAX_TORQUE as f32));
+        let (th, thdot) = (self.theta, self.theta_dot);
+        let cost = angle_normalize(th).powi(2) + 0.1 * thdot.powi(2) + 0.001 * u.powi(2);
+        let new_thdot = (thdot
+            + (3.0 * self.g / (2.0 * L) * th.sin() + 3.0 / (M * L * L) * u) * DT)
+            .clamp(-MAX_SPEED, MAX_SPEED);
+        self.theta = th + new_thdot * DT;
+        self.theta_dot = new_thdot;
+        Ok(Step {
+            obs: self.observation(),
+            reward: -cost,
+            terminated: false,
+            truncated: false,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn upright_and_still_is_the_best_reward_and_stays() {
+        let mut p = Pendulum::new(10.0);
+        p.set_state(0.0, 0.0);
+        let s = p.step(&[0.0]).unwrap();
+        assert_eq!(s.reward, 0.0);
+        assert_eq!(s.obs, vec![1.0, 0.0, 0.0]);
+        assert!(!s.terminated && !s.truncated);
+    }
+
+    #[test]
+    fn one_step_matches_the_equations() {
+        let mut p = Pendulum::new(10.0);
+        p.set_state(1.0, 0.5);
+        let s = p.step(&[3.0]).unwrap(); // clipped to 2
+        let thdot = 0.5 + (15.0 * 1.0f64.sin() + 3.0 * 2.0) * 0.05;
+        let th = 1.0 + thdot * 0.05;
+        assert_eq!(p.state(), (th, thdot));
+        assert_eq!(s.reward, -(1.0 + 0.1 * 0.25 + 0.001 * 4.0));
+        assert_eq!(s.obs[2], f64::from(thdot as f32));
+    }
+
+    #[test]
+    fn angle_normalize_wraps_like_gymnasium() {
+        assert!((angle_normalize(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert_eq!(angle_normalize(0.25), 0.25);
+        assert!((angle_normalize(-PI) + PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn spec_build_adds_the_200_step_limit_and_resets_are_seeded() {
+        let mut env = PendulumSpec::default().build().unwrap();
+        let a = env.reset(Some(4)).unwrap();
+        assert!(env.observation_space().contains(&a));
+        let mut steps = 0;
+        loop {
+            let s = env.step(&[1.0]).unwrap();
+            steps += 1;
+            assert!(!s.terminated);
+            if s.truncated {
+                break;
+            }
+        }
+        assert_eq!(steps, 200);
+        assert_eq!(env.reset(Some(4)).unwrap(), a);
+        assert!(env.step(&[1.0, 2.0]).is_err());
+    }
+}

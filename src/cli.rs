@@ -1,0 +1,181 @@
+//! The `deer` command line: thin parsing over the libraries.
+//!
+//! A plugin crate gets the same CLI with its plugins registered by linking itself in:
+//! `fn main() -> std::process::ExitCode { my_plugin::link(); deer::cli::main() }`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::registry::{self, PluginKind};
+use crate::trace;
+use crate::trainer::{self, TrainOptions};
+use crate::{Error, RunSpec};
+
+/// Reinforcement learning under observation delays.
+#[derive(Debug, Parser)]
+#[command(name = "deer", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train from a run spec; without one, run the embedded default demo.
+    Run {
+        /// The run spec (TOML); omit it to run the default demo.
+        spec: Option<PathBuf>,
+        /// Folder the run folder is created in.
+        #[arg(long, default_value = "runs")]
+        runs_dir: PathBuf,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a run spec: parse it and build every component, without running.
+    Check {
+        /// The run spec (TOML).
+        spec: PathBuf,
+    },
+    /// List the registered plugins by kind, with a line of doc each.
+    List,
+    /// Print, per step, the delay, the received state and the information state
+    /// (JSON lines) of a delay spec.
+    DelayTrace {
+        /// A delay spec (a bare delay table) or a run spec with a [delay] table.
+        spec: PathBuf,
+        /// Env time steps to trace, the initial fill included.
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// Seed of the delay draws.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+/// Runs the command line and returns its exit code: 0 on success, 2 for usage errors
+/// (bad arguments, bad specs), 1 for failures while running.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
+    match execute(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(if e.is_usage() { 2 } else { 1 })
+        }
+    }
+}
+
+fn execute(command: Command) -> crate::Result<()> {
+    match command {
+        Command::Run {
+            spec,
+            runs_dir,
+            quiet,
+        } => run(spec.as_deref(), runs_dir, quiet),
+        Command::Check { spec } => check(&spec),
+        Command::List => {
+            list();
+            Ok(())
+        }
+        Command::DelayTrace { spec, steps, seed } => delay_trace(&spec, steps, seed),
+    }
+}
+
+/// Where the embedded default spec says it comes from in messages.
+const DEFAULT_ORIGIN: &str = "<embedded default spec>";
+
+fn origin(spec: Option<&Path>) -> String {
+    spec.map_or_else(|| DEFAULT_ORIGIN.to_string(), |p| p.display().to_string())
+}
+
+fn load(spec: Option<&Path>) -> crate::Result<RunSpec> {
+    match spec {
+        Some(path) => RunSpec::from_file(path),
+        None => RunSpec::from_toml_str(crate::DEFAULT_SPEC, DEFAULT_ORIGIN),
+    }
+}
+
+fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Result<()> {
+    let spec = load(spec_path)?;
+    if spec_path.is_none() && !quiet {
+        eprintln!("deer: no spec given, running the embedded default demo (configs/default.toml)");
+    }
+    let outcome = trainer::train(
+        &spec,
+        &TrainOptions {
+            runs_dir,
+            progress: !quiet,
+        },
+    )
+    .map_err(|e| e.with_origin(&origin(spec_path)))?;
+    let s = &outcome.summary;
+    println!("run folder: {}", outcome.run_dir.display());
+    println!(
+        "{} steps, {} episodes, {:.0} steps/s",
+        s.steps, s.episodes, s.steps_per_second
+    );
+    if let Some(last) = s.evals.last() {
+        println!(
+            "final eval return (true env return, {} episodes): {:.2} ± {:.2}",
+            last.returns.len(),
+            last.mean,
+            last.std
+        );
+    }
+    Ok(())
+}
+
+fn check(path: &Path) -> crate::Result<()> {
+    let spec = RunSpec::from_file(path)?;
+    let parts = spec
+        .build()
+        .map_err(|e| e.with_origin(&origin(Some(path))))?;
+    println!("ok: {}", path.display());
+    println!("  run name: {}", spec.run_name());
+    println!(
+        "  env: {} (observation {}, action {})",
+        spec.env.label(),
+        parts.env.observation_space().dim(),
+        parts.env.action_space().dim()
+    );
+    println!(
+        "  delay: {} (max delay {}, fill {:?})",
+        spec.delay.model.label(),
+        parts.env.max_delay(),
+        spec.delay.fill
+    );
+    println!(
+        "  encoder: {} (dim {})",
+        spec.encoder.label(),
+        parts.encoder.dim()
+    );
+    println!("  agent: {}", spec.agent.label());
+    println!("resolved spec:\n{}", spec.to_toml()?);
+    Ok(())
+}
+
+fn list() {
+    for kind in PluginKind::ALL {
+        println!("{kind}:");
+        for plugin in registry::plugins().into_iter().filter(|p| p.kind == kind) {
+            println!("  {:<18} {}", plugin.name, plugin.doc);
+        }
+    }
+}
+
+fn delay_trace(path: &Path, steps: u64, seed: u64) -> crate::Result<()> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let (spec, fill) = trace::parse_delay_file(&text, &path.display().to_string())?;
+    let rows = trace::delay_trace(spec.build()?, fill, steps, seed)?;
+    for row in rows {
+        let line = serde_json::to_string(&row).map_err(|e| Error::Other(e.to_string()))?;
+        println!("{line}");
+    }
+    Ok(())
+}

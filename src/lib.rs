@@ -1,0 +1,16 @@
+//! **deer**: reinforcement learning under observation delays.
+//!
+//! This crate gathers the workspace: the core API at its root (from `deer-core`:
+//! [`Env`], [`DelayModel`], [`DelayedEnv`], [`Encoder`], [`Agent`], [`RunSpec`], ...),
+//! the built-in plugins in [`envs`], [`encoders`] and [`algos`], and the `deer` command
+//! line in [`cli`], which a plugin crate can reuse as its own binary.
+
+pub mod cli;
+
+pub use deer_algos as algos;
+pub use deer_core::*;
+pub use deer_encoders as encoders;
+pub use deer_envs as envs;
+
+/// The embedded default run spec: what `deer run` runs without an argument.
+pub const DEFAULT_SPEC: &str = include_str!("../configs/default.toml");
