@@ -145,10 +145,10 @@ fn check(path: &Path) -> crate::Result<()> {
         parts.env.action_space().dim()
     );
     println!(
-        "  delay: {} (max delay {}, fill {:?})",
+        "  delay: {} (max delay {}, fill {})",
         spec.delay.model.label(),
         parts.env.max_delay(),
-        spec.delay.fill
+        format!("{:?}", spec.delay.fill).to_lowercase()
     );
     println!(
         "  encoder: {} (dim {})",

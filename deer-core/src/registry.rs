@@ -100,7 +100,7 @@ pub fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) ->
 }
 
 /// `Ok` when `name` is a registered plugin of `kind`, else the message
-/// "unknown <kind> `x`; did you mean `y`? known: a, b".
+/// "unknown `kind` `x`; did you mean `y`? known: a, b".
 pub fn check_known(kind: PluginKind, name: &str) -> Result<(), String> {
     let known = names(kind);
     if known.contains(&name) {

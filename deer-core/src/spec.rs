@@ -2,7 +2,7 @@
 //!
 //! Specs are (de)serialized with typetag under a `type` key, so a run is a TOML file of
 //! tables such as `[delay] type = "constant"  delay = 4`. Use [`crate::spec_file`] to
-//! parse them: it checks the `type`s against the [registry](crate::registry) first, for
+//! parse them: it checks the `type`s against the [registry](crate::registry::plugins) first, for
 //! "did you mean" errors with file positions.
 
 use std::fmt::Debug;

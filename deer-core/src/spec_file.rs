@@ -1,7 +1,7 @@
 //! Parsing spec files with errors that name the plugin, field and position.
 //!
 //! Parsing takes three passes: TOML syntax; the `type` of each plugin table checked
-//! against the [registry](crate::registry) ("unknown delay `constnt`; did you mean
+//! against the [registry](crate::registry::plugins) ("unknown delay `constnt`; did you mean
 //! `constant`?"); then the typed deserialization, whose errors carry toml's line and
 //! column and, for a misspelt field, a suggestion.
 

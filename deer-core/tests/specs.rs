@@ -1,0 +1,67 @@
+//! Spec parsing: registry, "did you mean", field errors with positions, round trips.
+
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
+use deer_core::registry::{self, PluginKind};
+use deer_core::{RunSpec, spec};
+
+fn parse_err(text: &str) -> String {
+    let err = RunSpec::from_toml_str(text, "run.toml").unwrap_err();
+    assert!(err.is_usage(), "{err}");
+    err.to_string()
+}
+
+#[test]
+fn core_plugins_are_registered_under_their_names() {
+    assert_eq!(
+        registry::names(PluginKind::Delay),
+        vec!["constant", "random_dropping"]
+    );
+    assert_eq!(registry::names(PluginKind::Encoder), vec!["identity"]);
+    assert_eq!(registry::names(PluginKind::Agent), vec!["random"]);
+    assert_eq!(registry::names(PluginKind::Env), vec!["index"]);
+    spec::check_registry().unwrap();
+}
+
+#[test]
+fn unknown_plugins_get_did_you_mean_and_the_line() {
+    let msg = parse_err("[env]\ntype = \"index\"\n\n[delay]\ntype = \"random_droping\"\n");
+    assert_eq!(
+        msg,
+        "run.toml:5: in [delay]: unknown delay `random_droping`; did you mean \
+         `random_dropping`? known: constant, random_dropping"
+    );
+    let msg = parse_err("[env]\ntype = \"index\"\n[agent]\ntype = \"sca\"\n");
+    assert!(msg.contains("unknown agent `sca`; known: random"), "{msg}");
+    let msg = parse_err("[env]\nmax_episode_steps = 3\n");
+    assert!(msg.contains("[env] needs a `type`, one of: index"), "{msg}");
+    let msg = parse_err("[delay]\ntype = \"constant\"\ndelay = 1\n");
+    assert!(msg.contains("missing field `env`"), "{msg}");
+}
+
+#[test]
+fn wrong_fields_name_the_field_and_line() {
+    let msg = parse_err(
+        "[env]\ntype = \"index\"\n[delay]\ntype = \"random_dropping\"\nd_i = 1\nd_m = 1\nmu = \"high\"\n",
+    );
+    assert!(
+        msg.starts_with("run.toml:7: in [delay]: invalid type: string \"high\", expected f64"),
+        "{msg}"
+    );
+    let msg = parse_err("[env]\ntype = \"index\"\n[eval]\nepisodes = 0\n");
+    assert!(msg.contains("[eval] episodes must be at least 1"), "{msg}");
+    let msg = parse_err("[env]\ntype = \"index\"\n[train\n");
+    assert!(msg.starts_with("run.toml: invalid TOML"), "{msg}");
+}
+
+#[test]
+fn defaults_fill_everything_but_the_env() {
+    let spec = RunSpec::from_toml_str("[env]\ntype = \"index\"\n", "run.toml").unwrap();
+    assert_eq!(spec.run_name(), "index__random__const0__s0");
+    assert_eq!(spec.train.total_steps, 10_000);
+    let text = spec.to_toml().unwrap();
+    assert!(
+        text.contains("[delay]\nfill = \"random\"\ntype = \"constant\"\ndelay = 0"),
+        "{text}"
+    );
+}

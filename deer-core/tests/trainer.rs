@@ -1,0 +1,186 @@
+//! The training loop end to end on the core's own plugins: run folder contents,
+//! failures recorded without losing what was written, no run overwritten.
+
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
+use deer_core::run_dir::Summary;
+use deer_core::trainer::{TrainOptions, train};
+use deer_core::{BoxSpace, Env, EnvSpec, Error, Result, RunSpec, Step};
+use serde::{Deserialize, Serialize};
+
+/// An env that raises an error at a given step, like a crashing simulator.
+#[derive(Debug, Serialize, Deserialize)]
+struct FailingEnvSpec {
+    fail_at: u64,
+}
+
+#[typetag::serde(name = "test_failing")]
+impl EnvSpec for FailingEnvSpec {
+    fn build(&self) -> Result<Box<dyn Env>> {
+        Ok(Box::new(FailingEnv {
+            space: BoxSpace::uniform(-1.0, 1.0, 1)?,
+            fail_at: self.fail_at,
+            t: 0,
+        }))
+    }
+}
+
+deer_core::register_plugin!(
+    Env,
+    "test_failing",
+    "test env that errors at step `fail_at`"
+);
+
+struct FailingEnv {
+    space: BoxSpace,
+    fail_at: u64,
+    t: u64,
+}
+
+impl Env for FailingEnv {
+    fn observation_space(&self) -> &BoxSpace {
+        &self.space
+    }
+    fn action_space(&self) -> &BoxSpace {
+        &self.space
+    }
+    fn reset(&mut self, _seed: Option<u64>) -> Result<Vec<f64>> {
+        Ok(vec![0.0])
+    }
+    fn step(&mut self, _action: &[f32]) -> Result<Step> {
+        self.t += 1;
+        if self.t == self.fail_at {
+            return Err(Error::Env {
+                env: "test_failing".into(),
+                message: "simulator exploded".into(),
+            });
+        }
+        Ok(Step {
+            obs: vec![0.0],
+            reward: 1.0,
+            terminated: false,
+            truncated: self.t % 10 == 0,
+        })
+    }
+}
+
+fn options(dir: &std::path::Path) -> TrainOptions {
+    TrainOptions {
+        runs_dir: dir.to_path_buf(),
+        progress: false,
+    }
+}
+
+const INDEX_SPEC: &str = r#"
+seed = 3
+[env]
+type = "index"
+max_episode_steps = 20
+[delay]
+type = "random_dropping"
+d_i = 1
+d_m = 2
+mu = 0.3
+[train]
+total_steps = 100
+warmup_steps = 10
+log_every = 50
+[eval]
+every = 50
+episodes = 2
+"#;
+
+#[test]
+fn a_run_writes_spec_metrics_summary_and_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let outcome = train(&spec, &options(dir.path())).unwrap();
+    assert_eq!(
+        outcome.run_dir,
+        dir.path().join("index__random__rd1-2-0.3__s3")
+    );
+    let summary: Summary = serde_json::from_str(
+        &std::fs::read_to_string(outcome.run_dir.join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary, outcome.summary);
+    assert_eq!((summary.status.as_str(), summary.steps), ("completed", 100));
+    assert_eq!(summary.evals.len(), 2);
+    // index env: the true return of a 20-step episode is 0 + 1 + ... + 19.
+    assert!(
+        summary
+            .evals
+            .iter()
+            .all(|e| e.returns == vec![190.0, 190.0])
+    );
+    let metrics = std::fs::read_to_string(outcome.run_dir.join("metrics.csv")).unwrap();
+    assert!(metrics.starts_with("step,metric,value\n"));
+    assert!(
+        metrics.contains(",charts/episodic_return,190\n"),
+        "{metrics}"
+    );
+    assert!(metrics.contains("50,eval/return_mean,190\n"), "{metrics}");
+    assert!(
+        outcome
+            .run_dir
+            .join("checkpoint/random_agent.json")
+            .is_file()
+    );
+    // The stored spec is the resolved one and parses back to itself.
+    let stored = std::fs::read_to_string(outcome.run_dir.join("spec.toml")).unwrap();
+    assert!(stored.contains("fill = \"random\"") && stored.contains("updates_per_step = 1"));
+    let again = RunSpec::from_toml_str(&stored, "spec.toml").unwrap();
+    assert_eq!(again.to_toml().unwrap(), stored);
+}
+
+#[test]
+fn a_second_run_with_the_same_name_gets_its_own_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let first = train(&spec, &options(dir.path())).unwrap();
+    let before = std::fs::read(first.run_dir.join("metrics.csv")).unwrap();
+    let second = train(&spec, &options(dir.path())).unwrap();
+    assert_eq!(
+        second.run_dir,
+        dir.path().join("index__random__rd1-2-0.3__s3-1")
+    );
+    assert_eq!(
+        std::fs::read(first.run_dir.join("metrics.csv")).unwrap(),
+        before
+    );
+}
+
+#[test]
+fn a_failure_mid_run_is_recorded_and_keeps_what_was_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "[env]\ntype = \"test_failing\"\nfail_at = 75\n[train]\ntotal_steps = 100\n\
+                warmup_steps = 0\n[eval]\nevery = 0\n";
+    let spec = RunSpec::from_toml_str(text, "failing.toml").unwrap();
+    let err = train(&spec, &options(dir.path())).unwrap_err();
+    assert!(err.to_string().contains("simulator exploded"), "{err}");
+    assert!(!err.is_usage());
+    let run_dir = dir.path().join("test_failing__random__const0__s0");
+    let summary: Summary =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary.status, "failed");
+    assert_eq!(summary.steps, 74);
+    assert!(summary.error.unwrap().contains("simulator exploded"));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert_eq!(
+        metrics.matches("charts/episodic_return").count(),
+        7,
+        "{metrics}"
+    );
+    assert!(run_dir.join("spec.toml").is_file());
+}
+
+#[test]
+fn a_bad_spec_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "[env]\ntype = \"index\"\naction_dim = 0\n";
+    let spec = RunSpec::from_toml_str(text, "bad.toml").unwrap();
+    let err = train(&spec, &options(dir.path())).unwrap_err();
+    assert!(err.is_usage(), "{err}");
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
+}

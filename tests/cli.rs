@@ -1,0 +1,193 @@
+//! The `deer` binary as a user runs it: list, check, delay-trace, run; exit codes.
+
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn deer(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_deer"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+}
+
+fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn list_prints_every_builtin_plugin_by_kind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = deer(&["list"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    for (kind, names) in [
+        ("env:", &["index", "pendulum"][..]),
+        ("delay:", &["constant", "random_dropping"]),
+        ("encoder:", &["augmented", "identity"]),
+        ("agent:", &["random"]),
+    ] {
+        let section = text.split(kind).nth(1).unwrap();
+        for name in names {
+            assert!(
+                section.lines().any(|l| l.trim_start().starts_with(name)),
+                "{name} missing under {kind}:\n{text}"
+            );
+        }
+    }
+}
+
+#[test]
+fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for entry in std::fs::read_dir(root.join("configs")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") && !path.ends_with("delay-example.toml") {
+            let out = deer(&["check", path.to_str().unwrap()], root);
+            assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
+            assert!(stdout(&out).starts_with("ok: "), "{}", stdout(&out));
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[env]\ntype = \"pendulm\"\n").unwrap();
+    let out = deer(&["check", "bad.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(
+        stderr(&out).trim(),
+        "error: bad.toml:2: in [env]: unknown env `pendulm`; did you mean `pendulum`? \
+         known: index, pendulum"
+    );
+    std::fs::write(
+        &bad,
+        "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"random_dropping\"\nd_i = 1\nd_m = 2\nmu = 0\n",
+    )
+    .unwrap();
+    let out = deer(&["check", "bad.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("bad.toml: random_dropping: d_m = 2 without drops"),
+        "{}",
+        stderr(&out)
+    );
+    let out = deer(&["check", "missing.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(stderr(&out).contains("missing.toml"), "{}", stderr(&out));
+    let out = deer(&["frobnicate"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn delay_trace_prints_json_lines_within_the_paper_bounds() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = deer(
+        &[
+            "delay-trace",
+            "configs/delay-example.toml",
+            "--steps",
+            "200",
+            "--seed",
+            "5",
+        ],
+        root,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let rows: Vec<serde_json::Value> = stdout(&out)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 200);
+    assert_eq!(rows[0]["fill"], true);
+    assert_eq!(
+        rows[2]["received"], 0,
+        "the initial state arrives after d_I = 2 fills"
+    );
+    for row in &rows[2..] {
+        let (t, z) = (row["t"].as_u64().unwrap(), row["z"].as_u64().unwrap());
+        assert!((2..=4).contains(&z), "{row}");
+        if let Some(j) = row["received"].as_u64() {
+            assert_eq!(j, t - 2, "{row}");
+        }
+        let actions: Vec<u64> = row["info"]["actions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_u64().unwrap())
+            .collect();
+        assert_eq!(actions, ((t - z)..t).collect::<Vec<_>>(), "{row}");
+    }
+    // The same seed gives the same trace.
+    let again = deer(
+        &[
+            "delay-trace",
+            "configs/delay-example.toml",
+            "--steps",
+            "200",
+            "--seed",
+            "5",
+        ],
+        root,
+    );
+    assert_eq!(stdout(&again), stdout(&out));
+}
+
+#[test]
+fn run_without_a_spec_runs_the_default_demo() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = deer(&["run", "--runs-dir", "runs"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(text.contains("final eval return"), "{text}");
+    let run = dir.path().join("runs/pendulum__random__const4__s0");
+    for file in [
+        "spec.toml",
+        "metrics.csv",
+        "summary.json",
+        "checkpoint/random_agent.json",
+    ] {
+        assert!(run.join(file).is_file(), "{file} missing");
+    }
+    assert!(stderr(&out).contains("running the embedded default demo"));
+}
+
+#[test]
+fn the_same_spec_and_seed_give_the_same_numbers() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = root.join("configs/pendulum-random-dropping.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let mut metrics = Vec::new();
+    for _ in 0..2 {
+        let out = deer(
+            &[
+                "run",
+                spec.to_str().unwrap(),
+                "--runs-dir",
+                "runs",
+                "--quiet",
+            ],
+            dir.path(),
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        let path = stdout(&out)
+            .lines()
+            .find_map(|l| l.strip_prefix("run folder: "))
+            .map(str::to_string)
+            .unwrap();
+        let csv = std::fs::read_to_string(dir.path().join(path).join("metrics.csv")).unwrap();
+        // Wall-clock metrics differ from run to run; everything else must not.
+        let kept: Vec<String> = csv
+            .lines()
+            .filter(|l| !l.contains(",time/"))
+            .map(str::to_string)
+            .collect();
+        metrics.push(kept);
+    }
+    assert!(metrics[0].len() > 10);
+    assert_eq!(metrics[0], metrics[1]);
+}
