@@ -37,6 +37,9 @@ impl InfoState {
     }
 
     /// The `k`-th held action (0 = oldest, `a_{t-z+k}`).
+    ///
+    /// # Panics
+    /// If `k >= self.delay()`, as slice indexing does.
     pub fn action(&self, k: usize) -> &[f32] {
         &self.actions[k * self.action_dim..(k + 1) * self.action_dim]
     }

@@ -19,7 +19,7 @@ impl Progress {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
             let bar = ProgressBar::new(total);
             let style = ProgressStyle::with_template(
-                "{bar:30.cyan/blue} {pos}/{len} steps | {per_sec} | eval {msg} | ETA {eta}",
+                "{bar:30.cyan/blue} {pos}/{len} steps | {msg} | ETA {eta}",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar());
             bar.set_style(style);
@@ -38,10 +38,12 @@ impl Progress {
     pub fn update(&self, step: u64, sps: f64, last_eval: Option<f64>) {
         let eval = last_eval.map_or_else(|| "-".to_string(), |r| format!("{r:.1}"));
         match &self.bar {
-            Some(bar) => {
+            // Redrawing is rate-limited by indicatif; formatting is not: skip most steps.
+            Some(bar) if step % 64 == 0 || step == self.total => {
                 bar.set_position(step);
-                bar.set_message(eval);
+                bar.set_message(format!("{sps:.0} steps/s | eval {eval}"));
             }
+            Some(_) => {}
             None if self.enabled && (step % self.plain_every == 0 || step == self.total) => {
                 let eta = if sps > 0.0 {
                     (self.total - step) as f64 / sps

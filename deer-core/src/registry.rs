@@ -57,8 +57,11 @@ inventory::collect!(Plugin);
 /// Registers a plugin's name and doc line; use it beside the spec's
 /// `#[typetag::serde(name = "...")]` impl, with the same name.
 ///
-/// ```ignore
-/// deer_core::register_plugin!(Delay, "markov", "a Markov chain over delays");
+/// ```
+/// use deer_core::registry::{self, PluginKind};
+///
+/// deer_core::register_plugin!(Delay, "my_delay", "an example delay model");
+/// assert!(registry::names(PluginKind::Delay).contains(&"my_delay"));
 /// ```
 #[macro_export]
 macro_rules! register_plugin {

@@ -104,13 +104,23 @@ impl EvalResult {
     }
 }
 
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Every step ran.
+    Completed,
+    /// An error stopped it; `Summary::error` says which.
+    Failed,
+}
+
 /// `summary.json`: how the run ended and what it reached.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The run's name.
     pub run_name: String,
-    /// `"completed"` or `"failed"`.
-    pub status: String,
+    /// How it ended.
+    pub status: RunStatus,
     /// The error, for a failed run.
     pub error: Option<String>,
     /// Agent steps done.

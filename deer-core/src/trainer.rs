@@ -17,10 +17,11 @@ use crate::agent::{ActMode, Agent, Metrics, Transition};
 use crate::delayed_env::DelayedEnv;
 use crate::encoder::Encoder;
 use crate::error::{Error, Result};
+use crate::info_state::InfoState;
 use crate::metrics::MetricsWriter;
 use crate::progress::Progress;
 use crate::rng::derive_seed;
-use crate::run_dir::{EvalResult, RunDir, Summary};
+use crate::run_dir::{EvalResult, RunDir, RunStatus, Summary};
 use crate::run_spec::{RunComponents, RunSpec};
 
 /// Where a run writes and whether it shows progress.
@@ -110,11 +111,10 @@ impl LoopState {
         Summary {
             run_name: self.run_name.clone(),
             status: if error.is_some() {
-                "failed"
+                RunStatus::Failed
             } else {
-                "completed"
-            }
-            .to_string(),
+                RunStatus::Completed
+            },
             error: error.map(|e| e.to_string()),
             steps: self.steps,
             episodes: self.episodes,
@@ -144,7 +144,7 @@ fn run_loop(
     let settings = &spec.train;
     let mut warmup_rng = ChaCha8Rng::seed_from_u64(derive_seed(spec.seed, "warmup"));
     let mut info = env.reset(Some(derive_seed(spec.seed, "env")))?;
-    let mut obs = encoder.encode(&info)?;
+    let mut obs = encode(encoder.as_mut(), &info)?;
     let mut delayed_return = 0.0;
     let mut last_update = Metrics::new();
     for step in 1..=settings.total_steps {
@@ -155,7 +155,7 @@ fn run_loop(
             agent.act(&obs, &info, ActMode::Explore)?
         };
         let out = env.step(&action)?;
-        let next_obs = encoder.encode(&out.info)?;
+        let next_obs = encode(encoder.as_mut(), &out.info)?;
         agent.observe(&Transition {
             obs: &obs,
             info: &info,
@@ -184,7 +184,7 @@ fn run_loop(
             metrics.log(step, "charts/delayed_return", delayed_return)?;
             delayed_return = 0.0;
             info = env.reset(None)?;
-            obs = encoder.encode(&info)?;
+            obs = encode(encoder.as_mut(), &info)?;
         } else {
             info = out.info;
             obs = next_obs;
@@ -218,6 +218,19 @@ fn run_loop(
     Ok(())
 }
 
+/// Encodes `info`, checking that the encoder keeps its promised length.
+fn encode(encoder: &mut dyn Encoder, info: &InfoState) -> Result<Vec<f32>> {
+    let h = encoder.encode(info)?;
+    if h.len() != encoder.dim() {
+        return Err(Error::Other(format!(
+            "the encoder returned {} values but its dim() is {}",
+            h.len(),
+            encoder.dim()
+        )));
+    }
+    Ok(h)
+}
+
 /// Runs the spec's deterministic evaluation episodes; the same seeds every time, so
 /// evaluations along a run are comparable.
 fn evaluate(
@@ -233,7 +246,7 @@ fn evaluate(
     for episode in 0..spec.eval.episodes {
         let mut info = env.reset(Some(derive_seed(eval_seed, &format!("episode{episode}"))))?;
         loop {
-            let obs = encoder.encode(&info)?;
+            let obs = encode(encoder, &info)?;
             let action = agent.act(&obs, &info, ActMode::Deterministic)?;
             let out = env.step(&action)?;
             if out.done() {

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
-use deer_core::run_dir::Summary;
+use deer_core::run_dir::{RunStatus, Summary};
 use deer_core::trainer::{TrainOptions, train};
 use deer_core::{BoxSpace, Env, EnvSpec, Error, Result, RunSpec, Step};
 use serde::{Deserialize, Serialize};
@@ -104,7 +104,7 @@ fn a_run_writes_spec_metrics_summary_and_checkpoint() {
     )
     .unwrap();
     assert_eq!(summary, outcome.summary);
-    assert_eq!((summary.status.as_str(), summary.steps), ("completed", 100));
+    assert_eq!((summary.status, summary.steps), (RunStatus::Completed, 100));
     assert_eq!(summary.evals.len(), 2);
     // index env: the true return of a 20-step episode is 0 + 1 + ... + 19.
     assert!(
@@ -163,7 +163,7 @@ fn a_failure_mid_run_is_recorded_and_keeps_what_was_written() {
     let summary: Summary =
         serde_json::from_str(&std::fs::read_to_string(run_dir.join("summary.json")).unwrap())
             .unwrap();
-    assert_eq!(summary.status, "failed");
+    assert_eq!(summary.status, RunStatus::Failed);
     assert_eq!(summary.steps, 74);
     assert!(summary.error.unwrap().contains("simulator exploded"));
     let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();

@@ -55,7 +55,7 @@ fn a_run_spec_using_both_plugins_trains_from_toml() {
         },
     )
     .unwrap();
-    assert_eq!(outcome.summary.status, "completed");
+    assert_eq!(outcome.summary.status, deer::run_dir::RunStatus::Completed);
     assert_eq!(outcome.summary.steps, 400);
     assert_eq!(outcome.summary.evals.len(), 2);
     assert!(
