@@ -20,6 +20,10 @@ const L: f64 = 1.0;
 
 /// Gymnasium's Pendulum-v1: swing a pendulum up and keep it upright.
 ///
+/// The dynamics and reward follow gymnasium's arithmetic, float32 terms included; resets
+/// draw from the same law with deer's seeded RNG (not NumPy's), so to compare with
+/// gymnasium start both from one state ([`Pendulum::set_state`]).
+///
 /// Observation `[cos θ, sin θ, θ̇]` in `[-1, 1] × [-1, 1] × [-8, 8]`; action: the torque in
 /// `[-2, 2]` (clipped); reward `-(θ_n² + 0.1 θ̇² + 0.001 u²)` with `θ_n` the angle normalized
 /// to `[-π, π)`; the state starts uniform in `θ ∈ [-π, π]`, `θ̇ ∈ [-1, 1]`; never terminates,
@@ -111,6 +115,18 @@ impl Pendulum {
     }
 }
 
+/// `x**2` as a NumPy float64 scalar computes it: libm's `pow(x, 2.0)`, which differs from
+/// `x * x` in the last bit for about 0.1% of inputs (measured against NumPy 2.4). The
+/// exponent is hidden from the optimiser, which would otherwise fold the call into `x * x`.
+fn numpy_square(x: f64) -> f64 {
+    x.powf(std::hint::black_box(2.0))
+}
+
+/// `u**2` for a NumPy float32 scalar: libm's `powf(u, 2.0)`; see [`numpy_square`].
+fn numpy_square_f32(u: f32) -> f32 {
+    u.powf(std::hint::black_box(2.0))
+}
+
 /// The angle wrapped to `[-π, π)`, as gymnasium's `angle_normalize`.
 fn angle_normalize(x: f64) -> f64 {
     (x + PI).rem_euclid(2.0 * PI) - PI
@@ -136,12 +152,15 @@ impl Env for Pendulum {
 
     fn step(&mut self, action: &[f32]) -> Result<Step> {
         self.action_space.check_len(action, "pendulum action")?;
-        // gymnasium clips the float32 action, then computes in float64.
-        let u = f64::from(action[0].clamp(-MAX_TORQUE as f32, MAX_TORQUE as f32));
+        // gymnasium clips the float32 action and keeps it a float32 scalar; under NumPy 2's
+        // promotion rules (NEP 50) `0.001 * u**2` and `3.0 / (m * l**2) * u` are then computed
+        // in float32 and only their sums with the float64 state terms are float64.
+        let u = action[0].clamp(-MAX_TORQUE as f32, MAX_TORQUE as f32);
         let (th, thdot) = (self.theta, self.theta_dot);
-        let cost = angle_normalize(th).powi(2) + 0.1 * thdot.powi(2) + 0.001 * u.powi(2);
-        let new_thdot = (thdot
-            + (3.0 * self.g / (2.0 * L) * th.sin() + 3.0 / (M * L * L) * u) * DT)
+        let torque_cost = f64::from(0.001f32 * numpy_square_f32(u));
+        let torque_accel = f64::from((3.0 / (M * L * L)) as f32 * u);
+        let cost = numpy_square(angle_normalize(th)) + 0.1 * numpy_square(thdot) + torque_cost;
+        let new_thdot = (thdot + (3.0 * self.g / (2.0 * L) * th.sin() + torque_accel) * DT)
             .clamp(-MAX_SPEED, MAX_SPEED);
         self.theta = th + new_thdot * DT;
         self.theta_dot = new_thdot;
@@ -176,7 +195,7 @@ mod tests {
         let thdot = 0.5 + (15.0 * 1.0f64.sin() + 3.0 * 2.0) * 0.05;
         let th = 1.0 + thdot * 0.05;
         assert_eq!(p.state(), (th, thdot));
-        assert_eq!(s.reward, -(1.0 + 0.1 * 0.25 + 0.001 * 4.0));
+        assert_eq!(s.reward, -(1.0 + 0.1 * 0.25 + f64::from(0.004f32)));
         assert_eq!(s.obs[2], f64::from(thdot as f32));
     }
 
