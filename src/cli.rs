@@ -1,8 +1,10 @@
 //! The `deer` command line: thin parsing over the libraries.
 //!
 //! A plugin crate gets the same CLI with its plugins registered by linking itself in:
-//! `fn main() -> std::process::ExitCode { my_plugin::link(); deer::cli::main() }`.
+//! `use my_plugin as _; fn main() -> std::process::ExitCode { deer::cli::main() }`
+//! (see `plugins/deer-plugin-example/src/bin/deer-example.rs`).
 
+use std::io::{ErrorKind, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -79,10 +81,7 @@ fn execute(command: Command) -> crate::Result<()> {
             quiet,
         } => run(spec.as_deref(), runs_dir, quiet),
         Command::Check { spec } => check(&spec),
-        Command::List => {
-            list();
-            Ok(())
-        }
+        Command::List => list(),
         Command::DelayTrace { spec, steps, seed } => delay_trace(&spec, steps, seed),
     }
 }
@@ -115,67 +114,98 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
     )
     .map_err(|e| e.with_origin(&origin(spec_path)))?;
     let s = &outcome.summary;
-    println!("run folder: {}", outcome.run_dir.display());
-    println!(
-        "{} steps, {} episodes, {:.0} steps/s",
-        s.steps, s.episodes, s.steps_per_second
-    );
+    let mut lines = vec![
+        format!("run folder: {}", outcome.run_dir.display()),
+        format!(
+            "{} steps, {} episodes, {:.0} steps/s",
+            s.steps, s.episodes, s.steps_per_second
+        ),
+    ];
     if let Some(last) = s.evals.last() {
-        println!(
+        lines.push(format!(
             "final eval return (true env return, {} episodes): {:.2} ± {:.2}",
             last.returns.len(),
             last.mean,
             last.std
-        );
+        ));
     }
-    Ok(())
+    print_lines(lines)
+}
+
+/// Writes lines to stdout; a closed pipe (`deer list | head`) ends the output quietly.
+fn print_lines(lines: impl IntoIterator<Item = String>) -> crate::Result<()> {
+    let mut out = std::io::stdout().lock();
+    for line in lines {
+        match writeln!(out, "{line}") {
+            Ok(()) => {}
+            Err(e) if e.kind() == ErrorKind::BrokenPipe => return Ok(()),
+            Err(e) => return Err(Error::io("<stdout>", e)),
+        }
+    }
+    out.flush().or_else(|e| {
+        if e.kind() == ErrorKind::BrokenPipe {
+            Ok(())
+        } else {
+            Err(Error::io("<stdout>", e))
+        }
+    })
 }
 
 fn check(path: &Path) -> crate::Result<()> {
+    let origin = path.display().to_string();
     let spec = RunSpec::from_file(path)?;
-    let parts = spec
-        .build()
-        .map_err(|e| e.with_origin(&origin(Some(path))))?;
-    println!("ok: {}", path.display());
-    println!("  run name: {}", spec.run_name());
-    println!(
-        "  env: {} (observation {}, action {})",
-        spec.env.label(),
-        parts.env.observation_space().dim(),
-        parts.env.action_space().dim()
-    );
-    println!(
-        "  delay: {} (max delay {}, fill {})",
-        spec.delay.model.label(),
-        parts.env.max_delay(),
-        format!("{:?}", spec.delay.fill).to_lowercase()
-    );
-    println!(
-        "  encoder: {} (dim {})",
-        spec.encoder.label(),
-        parts.encoder.dim()
-    );
-    println!("  agent: {}", spec.agent.label());
-    println!("resolved spec:\n{}", spec.to_toml()?);
-    Ok(())
+    let mut parts = spec.build().map_err(|e| e.with_origin(&origin))?;
+    // One reset runs the initial fill, as a run would.
+    parts
+        .env
+        .reset(Some(0))
+        .map_err(|e| e.with_origin(&origin))?;
+    print_lines([
+        format!("ok: {origin}"),
+        format!("  run name: {}", spec.run_name()),
+        format!(
+            "  env: {} (observation {}, action {})",
+            spec.env.label(),
+            parts.env.observation_space().dim(),
+            parts.env.action_space().dim()
+        ),
+        format!(
+            "  delay: {} (max delay {}, fill {})",
+            spec.delay.model.label(),
+            parts.env.max_delay(),
+            format!("{:?}", spec.delay.fill).to_lowercase()
+        ),
+        format!(
+            "  encoder: {} (dim {})",
+            spec.encoder.label(),
+            parts.encoder.dim()
+        ),
+        format!("  agent: {}", spec.agent.label()),
+        format!("resolved spec:\n{}", spec.to_toml()?),
+    ])
 }
 
-fn list() {
+fn list() -> crate::Result<()> {
+    let mut lines = Vec::new();
     for kind in PluginKind::ALL {
-        println!("{kind}:");
+        lines.push(format!("{kind}:"));
         for plugin in registry::plugins().into_iter().filter(|p| p.kind == kind) {
-            println!("  {:<18} {}", plugin.name, plugin.doc);
+            lines.push(format!("  {:<18} {}", plugin.name, plugin.doc));
         }
     }
+    print_lines(lines)
 }
 
 fn delay_trace(path: &Path, steps: u64, seed: u64) -> crate::Result<()> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let (spec, fill) = trace::parse_delay_file(&text, &path.display().to_string())?;
-    let rows = trace::delay_trace(spec.build()?, fill, steps, seed)?;
-    for row in rows {
-        let line = serde_json::to_string(&row).map_err(|e| Error::Other(e.to_string()))?;
-        println!("{line}");
-    }
-    Ok(())
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::spec(format!("cannot read {origin}: {e}")))?;
+    let (spec, fill) = trace::parse_delay_file(&text, &origin)?;
+    let model = spec.build().map_err(|e| e.with_origin(&origin))?;
+    let rows = trace::delay_trace(model, fill, steps, seed)?;
+    let lines = rows
+        .iter()
+        .map(|row| serde_json::to_string(row).map_err(|e| Error::Other(e.to_string())))
+        .collect::<crate::Result<Vec<String>>>()?;
+    print_lines(lines)
 }

@@ -77,8 +77,34 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
         stderr(&out)
     );
     let out = deer(&["check", "missing.toml"], dir.path());
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert!(stderr(&out).contains("missing.toml"), "{}", stderr(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("cannot read the spec missing.toml"),
+        "{}",
+        stderr(&out)
+    );
+    // A delay longer than the episodes is caught by check, not halfway into a run.
+    std::fs::write(
+        &bad,
+        "[env]\ntype = \"index\"\nmax_episode_steps = 5\n[delay]\ntype = \"constant\"\ndelay = 8\n",
+    )
+    .unwrap();
+    let out = deer(&["check", "bad.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("initial fill of 8 actions"),
+        "{}",
+        stderr(&out)
+    );
+    let out = deer(
+        &["run", "bad.toml", "--runs-dir", "runs", "--quiet"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        !dir.path().join("runs").exists(),
+        "a failed start writes no run folder"
+    );
     let out = deer(&["frobnicate"], dir.path());
     assert_eq!(out.status.code(), Some(2));
 }
@@ -86,17 +112,15 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
 #[test]
 fn delay_trace_prints_json_lines_within_the_paper_bounds() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = deer(
-        &[
-            "delay-trace",
-            "configs/delay-example.toml",
-            "--steps",
-            "200",
-            "--seed",
-            "5",
-        ],
-        root,
-    );
+    let args = [
+        "delay-trace",
+        "configs/delay-example.toml",
+        "--steps",
+        "200",
+        "--seed",
+        "5",
+    ];
+    let out = deer(&args, root);
     assert!(out.status.success(), "{}", stderr(&out));
     let rows: Vec<serde_json::Value> = stdout(&out)
         .lines()
@@ -123,18 +147,7 @@ fn delay_trace_prints_json_lines_within_the_paper_bounds() {
         assert_eq!(actions, ((t - z)..t).collect::<Vec<_>>(), "{row}");
     }
     // The same seed gives the same trace.
-    let again = deer(
-        &[
-            "delay-trace",
-            "configs/delay-example.toml",
-            "--steps",
-            "200",
-            "--seed",
-            "5",
-        ],
-        root,
-    );
-    assert_eq!(stdout(&again), stdout(&out));
+    assert_eq!(stdout(&deer(&args, root)), stdout(&out));
 }
 
 #[test]
@@ -190,4 +203,64 @@ fn the_same_spec_and_seed_give_the_same_numbers() {
     }
     assert!(metrics[0].len() > 10);
     assert_eq!(metrics[0], metrics[1]);
+    // ... and another seed gives other numbers.
+    let other = dir.path().join("other.toml");
+    let text = std::fs::read_to_string(&spec)
+        .unwrap()
+        .replace("seed = 1", "seed = 2");
+    std::fs::write(&other, text).unwrap();
+    let out = deer(
+        &["run", "other.toml", "--runs-dir", "runs", "--quiet"],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(
+        dir.path()
+            .join("runs/pendulum__random__rd2-4-0.4__s2/metrics.csv"),
+    )
+    .unwrap();
+    let kept: Vec<String> = csv
+        .lines()
+        .filter(|l| !l.contains(",time/"))
+        .map(str::to_string)
+        .collect();
+    assert_ne!(kept, metrics[0]);
+}
+
+#[test]
+fn delay_trace_reads_bare_tables_and_run_specs() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("c.toml"),
+        "type = \"constant\"\ndelay = 3\n",
+    )
+    .unwrap();
+    let out = deer(&["delay-trace", "c.toml", "--steps", "5"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let last: serde_json::Value =
+        serde_json::from_str(stdout(&out).lines().last().unwrap()).unwrap();
+    assert_eq!(last["received"], 1);
+    assert_eq!(last["info"]["actions"], serde_json::json!([1, 2, 3]));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let args = [
+        "delay-trace",
+        "configs/pendulum-random-dropping.toml",
+        "--steps",
+        "3",
+    ];
+    let out = deer(&args, root);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(stdout(&out).lines().count(), 3);
+    std::fs::write(
+        dir.path().join("c.toml"),
+        "type = \"constant\"\ndelay = -3\n",
+    )
+    .unwrap();
+    let out = deer(&["delay-trace", "c.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    let err = stderr(&out);
+    assert!(
+        err.starts_with("error: c.toml:2: invalid value: integer `-3`"),
+        "{err}"
+    );
 }

@@ -6,12 +6,13 @@
 //!   `z_0` (`d_I` for random dropping) and `z_0` fill actions `c_0..c_{z_0-1}` are applied
 //!   (chosen by [`FillPolicy`]). The agent's first information state is
 //!   `i_{z_0} = (s_0, c_0, ..., c_{z_0-1})`: the initial state is always received.
-//! * **Step.** The agent's action `a_t` is applied; the env moves to `s_{t+1}` with reward
-//!   `r_t`. The delay model then draws the event at `t+1`: a received state `s_j` replaces
-//!   the held one (`z = t+1-j`) and brings the reward `r_{j-1}`; a drop keeps the held state,
-//!   grows `z` by one up to the cap `d_I + d_M`, and at the cap slides the action window
-//!   (the paper's third case: at `t=3` of its example the agent holds `(s_0, a_1, a_2)`).
-//!   On a drop the previous delayed reward is repeated (0 before any reward has arrived).
+//! * **Step.** The agent acts `a_t` on `i_t`; the env moves to `s_{t+1}`. The step's
+//!   delayed reward is the paper's `r_t = r_{t-d_I}` when `i_t` brought a new state
+//!   (`s_j`, so `r_j`: the reward of the oldest action held) and the previous delayed reward
+//!   repeated when it did not. The delay model then draws the event at `t+1`: a received
+//!   state `s_j` replaces the held one (`z = t+1-j`); a drop keeps the held state, grows `z`
+//!   by one up to the cap `d_I + d_M`, and at the cap slides the action window (the paper's
+//!   third case: at `t=3` of its example the agent holds `(s_0, a_1, a_2)`).
 //! * **Episode end is not delayed.** When the env terminates or truncates on a step, that
 //!   same step reports it, with the information state the delay process emits at that
 //!   step; states and rewards still in flight are discarded. The true env return of the
@@ -24,7 +25,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::delay::{DelayEvent, DelayModel};
+use crate::delay::{DelayEvent, DelayModel, MAX_DELAY};
 use crate::env::Env;
 use crate::error::{Error, Result};
 use crate::info_state::InfoState;
@@ -50,7 +51,8 @@ pub enum FillPolicy {
 pub struct DelayedStep {
     /// The next information state `i_{t+1}`.
     pub info: InfoState,
-    /// The delayed reward the agent learns from (`r_{t-d_I}` when received, else repeated).
+    /// The delayed reward the agent learns from: `r_{t-d_I}` when `i_t` brought a new
+    /// state, else the previous delayed reward repeated.
     pub reward: f64,
     /// The env's own reward for this step, `r_t`, for reporting true returns.
     pub env_reward: f64,
@@ -58,7 +60,7 @@ pub struct DelayedStep {
     pub terminated: bool,
     /// The env truncated on this step.
     pub truncated: bool,
-    /// The env time `j` of a state that arrived on this step, if one did.
+    /// The env time `j` of a state that arrived with `info` (at `t+1`), if one did.
     pub received: Option<u64>,
 }
 
@@ -102,6 +104,8 @@ struct Episode {
     /// `r_{rewards_base}..r_{t-1}`.
     rewards: VecDeque<f64>,
     rewards_base: u64,
+    /// Whether the current information state brought a new state (so a new reward).
+    fresh: bool,
     last_reward: f64,
     true_return: f64,
     done: bool,
@@ -121,6 +125,7 @@ impl Episode {
             actions_base: 0,
             rewards: VecDeque::new(),
             rewards_base: 0,
+            fresh: true,
             last_reward: 0.0,
             true_return: 0.0,
             done: false,
@@ -165,12 +170,13 @@ impl Episode {
                 self.held = self.states[(j - self.states_base) as usize].clone();
                 self.held_time = j;
                 self.z = delay;
-                self.last_reward = self.rewards[(j - 1 - self.rewards_base) as usize];
+                self.fresh = true;
                 return Ok(Some(j));
             }
         }
         // A drop (or a state no newer than the held one): grow the delay up to the cap;
         // at the cap the window of the last `z` actions slides on.
+        self.fresh = false;
         if self.z < max_delay {
             self.z += 1;
         }
@@ -195,9 +201,20 @@ impl Episode {
 
 impl DelayedEnv {
     /// Wraps `env` with `model`; `seed` seeds the delay draws and the fill actions.
-    pub fn new(env: Box<dyn Env>, model: Box<dyn DelayModel>, fill: FillPolicy, seed: u64) -> Self {
+    /// A model whose delay bound exceeds [`MAX_DELAY`] is a spec error.
+    pub fn new(
+        env: Box<dyn Env>,
+        model: Box<dyn DelayModel>,
+        fill: FillPolicy,
+        seed: u64,
+    ) -> Result<Self> {
         let max_delay = model.max_delay();
-        Self {
+        if max_delay > MAX_DELAY {
+            return Err(Error::spec(format!(
+                "the delay model's bound {max_delay} exceeds the largest supported delay {MAX_DELAY}"
+            )));
+        }
+        Ok(Self {
             env,
             model,
             fill,
@@ -205,7 +222,7 @@ impl DelayedEnv {
             fill_rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, "fill")),
             max_delay,
             episode: None,
-        }
+        })
     }
 
     /// Reseeds the delay draws and fill actions, as [`DelayedEnv::new`] seeded them.
@@ -260,10 +277,11 @@ impl DelayedEnv {
     /// `seed` is passed to the env's own reset.
     pub fn reset(&mut self, seed: Option<u64>) -> Result<InfoState> {
         let action_dim = self.env.action_space().dim();
+        let mut z0 = 0;
         for attempt in 0..MAX_FILL_ATTEMPTS {
             let s0 = self.env.reset(if attempt == 0 { seed } else { None })?;
             let mut episode = Episode::new(to_f32(self.env.observation_space(), &s0)?);
-            let z0 = self.model.reset(&mut self.delay_rng);
+            z0 = self.model.reset(&mut self.delay_rng);
             if z0 > self.max_delay {
                 return Err(Error::Other(format!(
                     "delay model's initial delay {z0} exceeds its max_delay {}",
@@ -289,9 +307,11 @@ impl DelayedEnv {
                 return Ok(info);
             }
         }
-        Err(Error::Other(format!(
-            "the environment ended during the initial action fill in {MAX_FILL_ATTEMPTS} \
-             consecutive resets; reduce the delay or use fill = \"zeros\""
+        Err(Error::spec(format!(
+            "the environment ended during the initial fill of {} actions in {MAX_FILL_ATTEMPTS} \
+             consecutive resets: the delay is too long for its episodes (reduce the delay, \
+             lengthen the episodes, or try fill = \"zeros\")",
+            z0
         )))
     }
 
@@ -310,6 +330,11 @@ impl DelayedEnv {
         let step = self.env.step(action)?;
         let next = to_f32(self.env.observation_space(), &step.obs)?;
         episode.record(action.to_vec(), step.reward, next, self.max_delay);
+        if episode.fresh {
+            // r_j of the state s_j that i_t brought; recorded, since j <= t.
+            let j = episode.held_time;
+            episode.last_reward = episode.rewards[(j - episode.rewards_base) as usize];
+        }
         let event = self.model.next(episode.z, &mut self.delay_rng);
         let received = episode.apply(event, self.max_delay)?;
         episode.done = step.done();

@@ -12,6 +12,9 @@ use crate::space::BoxSpace;
 use crate::spec::EnvSpec;
 use crate::time_limit::TimeLimit;
 
+/// The largest `action_dim` the `index` env accepts.
+const MAX_ACTION_DIM: usize = 4096;
+
 /// The `index` env: observation `[t]`, reward `t`; for seeing exactly what a delay does.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -34,10 +37,11 @@ impl Default for IndexEnvSpec {
 #[typetag::serde(name = "index")]
 impl EnvSpec for IndexEnvSpec {
     fn build(&self) -> Result<Box<dyn Env>> {
-        if self.action_dim == 0 {
-            return Err(crate::Error::spec(
-                "index env: action_dim must be at least 1",
-            ));
+        if !(1..=MAX_ACTION_DIM).contains(&self.action_dim) {
+            return Err(crate::Error::spec(format!(
+                "index env: action_dim = {} must be in 1..={MAX_ACTION_DIM}",
+                self.action_dim
+            )));
         }
         Ok(Box::new(TimeLimit::new(
             IndexEnv::new(self.action_dim),

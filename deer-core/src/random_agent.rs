@@ -1,4 +1,4 @@
-//! The `random` agent: uniform actions, nothing learned.
+//! The `random` agent: random actions, nothing learned.
 
 use std::path::Path;
 
@@ -15,7 +15,8 @@ use crate::spec::AgentSpec;
 /// File the random agent's checkpoint is written to.
 const CHECKPOINT_FILE: &str = "random_agent.json";
 
-/// Uniform random actions in both modes; learns nothing. The baseline floor of every
+/// Random actions in both modes ([`BoxSpace::sample`]: uniform within finite bounds);
+/// learns nothing. The baseline floor of every
 /// normalized score, and a way to run the whole loop before any learner exists.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -34,7 +35,7 @@ impl AgentSpec for RandomAgentSpec {
 crate::register_plugin!(
     Agent,
     "random",
-    "uniform random actions, learns nothing (the floor of normalized scores)"
+    "random actions (uniform in the bounds), learns nothing (the floor of normalized scores)"
 );
 
 /// The agent built by [`RandomAgentSpec`].

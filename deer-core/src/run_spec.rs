@@ -169,7 +169,8 @@ impl RunSpec {
 
     /// Reads and parses a run spec file.
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::spec(format!("cannot read the spec {}: {e}", path.display())))?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -206,12 +207,12 @@ impl RunSpec {
 
     /// Builds a delayed env from the spec, with its delay draws seeded by `seed`.
     pub fn build_delayed_env(&self, seed: u64) -> Result<DelayedEnv> {
-        Ok(DelayedEnv::new(
+        DelayedEnv::new(
             self.env.build()?,
             self.delay.model.build()?,
             self.delay.fill,
             seed,
-        ))
+        )
     }
 
     /// Builds every component, as a run would (so also what `deer check` does).

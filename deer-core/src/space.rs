@@ -6,11 +6,29 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 /// A (possibly unbounded) box `low <= x <= high` with a shape, as gymnasium's `Box`.
+/// Deserializing checks the bounds as [`BoxSpace::new`] does.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "RawBoxSpace")]
 pub struct BoxSpace {
     low: Vec<f64>,
     high: Vec<f64>,
     shape: Vec<usize>,
+}
+
+/// A [`BoxSpace`] as written, before its bounds are checked.
+#[derive(Deserialize)]
+struct RawBoxSpace {
+    low: Vec<f64>,
+    high: Vec<f64>,
+    shape: Vec<usize>,
+}
+
+impl TryFrom<RawBoxSpace> for BoxSpace {
+    type Error = Error;
+
+    fn try_from(raw: RawBoxSpace) -> Result<Self> {
+        BoxSpace::new(raw.low, raw.high, raw.shape)
+    }
 }
 
 impl BoxSpace {
@@ -161,6 +179,10 @@ mod tests {
         let err = space.check_len(&[0.0f32; 3], "action").unwrap_err();
         assert!(err.to_string().contains("action has 3 elements"), "{err}");
         assert!(!space.contains(&[0.0, 2.0]));
+        let bad = r#"{"low": [1.0], "high": [0.0], "shape": [1]}"#;
+        assert!(serde_json::from_str::<BoxSpace>(bad).is_err());
+        let good = serde_json::to_string(&space).unwrap();
+        assert_eq!(serde_json::from_str::<BoxSpace>(&good).unwrap(), space);
         let mut x = vec![-3.0, 0.5];
         space.clip(&mut x);
         assert_eq!(x, vec![-1.0, 0.5]);

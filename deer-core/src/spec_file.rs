@@ -89,10 +89,16 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
         .and_then(|l| l.trim().strip_prefix('['))
         .and_then(|h| h.split(']').next())
         .map(|h| h.trim().to_string());
-    if let Some(found) = header
-        .as_deref()
-        .and_then(|_| key_line_in_table(&lines, line, message))
-    {
+    // A plugin table's error points at its header, or at the start of a file that is
+    // itself one plugin table: look for the quoted key or value below it.
+    let search_from = if header.is_some() {
+        Some(line + 1)
+    } else if span.start == 0 {
+        Some(0)
+    } else {
+        None
+    };
+    if let Some(found) = search_from.and_then(|from| key_line_in_table(&lines, from, message)) {
         line = found;
     }
     let table = header.map(|h| format!("in [{h}]: ")).unwrap_or_default();
@@ -103,9 +109,9 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
     )
 }
 
-/// The line, within the table whose header is at `header_line`, of the key or value the
-/// serde `message` quotes (`unknown field `x``, `integer `-1``, `string "x"`...).
-fn key_line_in_table(lines: &[&str], header_line: usize, message: &str) -> Option<usize> {
+/// The line, from `from` to the next table header, of the key or value the serde
+/// `message` quotes (`unknown field `x``, `integer `-1``, `string "x"`...).
+fn key_line_in_table(lines: &[&str], from: usize, message: &str) -> Option<usize> {
     let quoted = |open: &str, close: char| -> Option<String> {
         let rest = message.split(open).nth(1)?;
         rest.split(close).next().map(str::to_string)
@@ -119,7 +125,7 @@ fn key_line_in_table(lines: &[&str], header_line: usize, message: &str) -> Optio
     lines
         .iter()
         .enumerate()
-        .skip(header_line + 1)
+        .skip(from)
         .take_while(|(_, l)| !l.trim_start().starts_with('['))
         .find(|(_, l)| {
             let Some((key, val)) = l.split_once('=') else {

@@ -4,10 +4,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::delay::DelayModel;
 use crate::delayed_env::{DelayedEnv, FillPolicy};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::index_env::IndexEnv;
 use crate::info_state::InfoState;
 use crate::registry::PluginKind;
+use crate::run_spec::DelaySection;
 use crate::spec::DelaySpec;
 use crate::spec_file;
 
@@ -45,34 +46,26 @@ impl From<&InfoState> for InfoComposition {
 }
 
 /// Parses a delay spec file: either a bare delay table (`type = "constant"  delay = 3`)
-/// or a run spec's `[delay]` table. Returns the model spec and its fill policy.
+/// or a run spec, of which only the `[delay]` table is read. Returns the model spec and
+/// its fill policy.
 pub fn parse_delay_file(text: &str, origin: &str) -> Result<(Box<dyn DelaySpec>, FillPolicy)> {
+    /// A run spec seen only through its `[delay]` table.
     #[derive(Deserialize)]
-    struct Wrapped {
-        delay: crate::run_spec::DelaySection,
+    struct DelayOnly {
+        delay: DelaySection,
     }
     let root: toml::Table = toml::from_str(text).map_err(|e| {
-        crate::Error::spec(format!(
+        Error::spec(format!(
             "{origin}: invalid TOML: {}",
             e.to_string().trim_end()
         ))
     })?;
-    if root.contains_key("delay") {
-        // A run spec: only its [delay] table matters here.
-        let delay = root
-            .get("delay")
-            .cloned()
-            .unwrap_or(toml::Value::Table(toml::Table::new()));
-        let mut only = toml::Table::new();
-        only.insert("delay".into(), delay);
-        let text = toml::to_string(&only).map_err(|e| crate::Error::Other(e.to_string()))?;
-        let w: Wrapped = spec_file::parse(&text, origin, &[(Some("delay"), PluginKind::Delay)])?;
-        Ok((w.delay.model, w.delay.fill))
+    let section = if matches!(root.get("delay"), Some(toml::Value::Table(_))) {
+        spec_file::parse::<DelayOnly>(text, origin, &[(Some("delay"), PluginKind::Delay)])?.delay
     } else {
-        let s: crate::run_spec::DelaySection =
-            spec_file::parse(text, origin, &[(None, PluginKind::Delay)])?;
-        Ok((s.model, s.fill))
-    }
+        spec_file::parse::<DelaySection>(text, origin, &[(None, PluginKind::Delay)])?
+    };
+    Ok((section.model, section.fill))
 }
 
 /// Traces `steps` env time steps (the initial fill included) of `model` on an
@@ -83,7 +76,7 @@ pub fn delay_trace(
     steps: u64,
     seed: u64,
 ) -> Result<Vec<TraceRow>> {
-    let mut env = DelayedEnv::new(Box::new(IndexEnv::new(1)), model, fill, seed);
+    let mut env = DelayedEnv::new(Box::new(IndexEnv::new(1)), model, fill, seed)?;
     let mut info = env.reset(Some(seed))?;
     let z0 = info.delay();
     let mut rows: Vec<TraceRow> = (0..z0 as u64)

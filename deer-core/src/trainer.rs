@@ -1,9 +1,9 @@
 //! The off-policy training loop.
 //!
-//! For each agent step: encode the information state; act (uniformly at random during the
-//! warm-up, then with the agent's exploration policy); step the delayed env; encode the
-//! next information state; hand the transition to the agent; after the warm-up, run
-//! `updates_per_step` updates. Episodes end when the underlying env ends; evaluations run
+//! For each agent step: encode the information state; act (random samples of the action
+//! space during the warm-up, then with the agent's exploration policy); step the delayed
+//! env; encode the next information state; hand the transition to the agent; after the
+//! warm-up, run `updates_per_step` updates. Episodes end when the underlying env ends; evaluations run
 //! deterministic episodes on a separate env and report TRUE env returns. Everything random
 //! is seeded from the spec's seed, so the same spec and seed give the same numbers.
 
@@ -48,7 +48,10 @@ pub struct RunOutcome {
 /// training is recorded in `summary.json` (`status = "failed"`) beside the metrics
 /// written so far, then returned.
 pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
-    let components = spec.build()?;
+    let mut components = spec.build()?;
+    // The first reset runs the initial fill: a delay too long for the episodes fails here,
+    // before anything is written.
+    let first_info = components.env.reset(Some(derive_seed(spec.seed, "env")))?;
     let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
     RunDir::write_atomic(&run_dir.spec_path(), spec.to_toml()?.as_bytes())?;
     let mut metrics = MetricsWriter::create(&run_dir.metrics_path())?;
@@ -57,17 +60,19 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
     let result = run_loop(
         spec,
         components,
+        first_info,
         &mut state,
         &mut metrics,
         &progress,
-        &run_dir,
     );
     progress.finish();
     let flushed = metrics.flush();
     let summary = state.summary(result.as_ref().err());
-    run_dir.write_summary(&summary)?;
+    let summary_written = run_dir.write_summary(&summary);
+    // The training error matters most, then the files.
     result?;
     flushed?;
+    summary_written?;
     Ok(RunOutcome {
         run_dir: run_dir.path().to_path_buf(),
         summary,
@@ -76,6 +81,7 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
 
 /// Counters the summary is made from.
 struct LoopState {
+    run_dir: RunDir,
     run_name: String,
     started: Instant,
     steps: u64,
@@ -90,6 +96,7 @@ impl LoopState {
             .file_name()
             .map_or_else(|| spec.run_name(), |n| n.to_string_lossy().into_owned());
         Self {
+            run_dir: run_dir.clone(),
             run_name,
             started: Instant::now(),
             steps: 0,
@@ -130,10 +137,10 @@ impl LoopState {
 fn run_loop(
     spec: &RunSpec,
     components: RunComponents,
+    first_info: InfoState,
     state: &mut LoopState,
     metrics: &mut MetricsWriter,
     progress: &Progress,
-    run_dir: &RunDir,
 ) -> Result<()> {
     let RunComponents {
         mut env,
@@ -143,7 +150,7 @@ fn run_loop(
     } = components;
     let settings = &spec.train;
     let mut warmup_rng = ChaCha8Rng::seed_from_u64(derive_seed(spec.seed, "warmup"));
-    let mut info = env.reset(Some(derive_seed(spec.seed, "env")))?;
+    let mut info = first_info;
     let mut obs = encode(encoder.as_mut(), &info)?;
     let mut delayed_return = 0.0;
     let mut last_update = Metrics::new();
@@ -211,7 +218,7 @@ fn run_loop(
         }
         let checkpoint_due = settings.checkpoint_every > 0 && step % settings.checkpoint_every == 0;
         if checkpoint_due || step == settings.total_steps {
-            save_checkpoint(agent.as_ref(), run_dir)?;
+            save_checkpoint(agent.as_ref(), &state.run_dir)?;
         }
         progress.update(step, state.sps(), state.evals.last().map(|e| e.mean));
     }
@@ -259,8 +266,8 @@ fn evaluate(
     Ok(EvalResult::new(step, returns))
 }
 
-/// Writes the agent's checkpoint into a fresh folder, then swaps it in, so the last
-/// good checkpoint survives a crash while saving.
+/// Writes the agent's checkpoint into `checkpoint.tmp`, then swaps it in; a crash while
+/// saving leaves the previous checkpoint as `checkpoint` (or, mid-swap, `checkpoint.old`).
 fn save_checkpoint(agent: &dyn Agent, run_dir: &RunDir) -> Result<()> {
     let final_dir = run_dir.checkpoint_path();
     let tmp = final_dir.with_extension("tmp");

@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use deer_core::delay::{ConstantDelay, RandomDropping};
 use deer_core::index_env::IndexEnv;
 use deer_core::trace::{InfoComposition, TraceRow, delay_trace};
-use deer_core::{DelayEvent, DelayModel, DelayedEnv, FillPolicy, InfoState};
+use deer_core::{BoxSpace, DelayEvent, DelayModel, DelayedEnv, Env, FillPolicy, InfoState, Step};
 use proptest::prelude::*;
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -74,52 +74,83 @@ fn reproduces_the_appendix_example_table() {
     assert_eq!(rows, expected);
 }
 
+/// IndexEnv with rewards `t + 100`, so that `r_0` is not mistaken for "no reward".
+struct RewardOffset(IndexEnv);
+
+impl Env for RewardOffset {
+    fn observation_space(&self) -> &BoxSpace {
+        self.0.observation_space()
+    }
+    fn action_space(&self) -> &BoxSpace {
+        self.0.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> deer_core::Result<Vec<f64>> {
+        self.0.reset(seed)
+    }
+    fn step(&mut self, action: &[f32]) -> deer_core::Result<Step> {
+        let mut step = self.0.step(action)?;
+        step.reward += 100.0;
+        Ok(step)
+    }
+}
+
 /// The same example seen by an agent: the states and actions themselves, and the
-/// delayed rewards (`r_{t-d_I}` when received, the previous one repeated on a drop).
+/// delayed rewards of the paper's equation: `r_t = r_{t-d_I}` when `i_t` brought a new
+/// state, the previous `r_{t-1}` repeated otherwise.
 #[test]
 fn appendix_example_states_actions_and_rewards() {
     let mut env = DelayedEnv::new(
-        Box::new(IndexEnv::new(1)),
-        scripted(1, 1, &[true, true, false]),
+        Box::new(RewardOffset(IndexEnv::new(1))),
+        scripted(1, 1, &[true, true, false, false]),
         FillPolicy::Zeros,
         0,
-    );
+    )
+    .unwrap();
     let i1 = env.reset(None).unwrap();
     assert_eq!(
         (i1.state.clone(), i1.actions.clone()),
         (vec![0.0], vec![0.0])
     );
     let mut seen = Vec::new();
-    for t in 1..=3u64 {
+    for t in 1..=4u64 {
         let out = env.step(&[t as f32 * 10.0]).unwrap();
         seen.push((out.info.state.clone(), out.info.actions.clone(), out.reward));
     }
     assert_eq!(
         seen,
         vec![
-            (vec![0.0], vec![0.0, 10.0], 0.0), // t=2: (s_0, a_0, a_1), nothing arrived yet
-            (vec![0.0], vec![10.0, 20.0], 0.0), // t=3: (s_0, a_1, a_2), the window slid
-            (vec![3.0], vec![30.0], 2.0),      // t=4: (s_3, a_3) with r_2
+            // a_1 on (s_0, a_0): s_0 arrived at t=1, so r_1 = r_0.
+            (vec![0.0], vec![0.0, 10.0], 100.0), // i_2 = (s_0, a_0, a_1)
+            // a_2 on i_2: nothing arrived, r_2 = r_1 = r_0.
+            (vec![0.0], vec![10.0, 20.0], 100.0), // i_3 = (s_0, a_1, a_2): the window slid
+            // a_3 on i_3: nothing arrived, r_3 = r_0 again.
+            (vec![3.0], vec![30.0], 100.0), // i_4 = (s_3, a_3)
+            // a_4 on i_4: s_3 arrived at t=4, so r_4 = r_3.
+            (vec![4.0], vec![40.0], 103.0), // i_5 = (s_4, a_4)
         ]
     );
 }
 
-/// Runs `steps` agent steps of random actions; returns every info state with the
-/// delayed reward and received index of the step that produced it, and the actions taken
-/// (by env time, fill included).
-type Rollout = (Vec<(InfoState, f64, Option<u64>)>, Vec<Vec<f32>>);
+type Rollout = Vec<(InfoState, Option<u64>, f64)>;
 
-fn rollout(model: Box<dyn DelayModel>, seed: u64, steps: usize) -> Rollout {
-    let mut env = DelayedEnv::new(Box::new(IndexEnv::new(2)), model, FillPolicy::Random, seed);
-    let first = env.reset(Some(seed)).unwrap();
-    let mut taken: Vec<Vec<f32>> = first.actions().map(<[f32]>::to_vec).collect();
-    let mut out = vec![(first, 0.0, Some(0))];
+/// Runs `steps` agent steps of random actions on an IndexEnv (reward = t); returns each
+/// information state `i_t` with the index of the state that arrived with it and the
+/// delayed reward of the step taken on it, and every action taken (fill included).
+fn rollout(model: Box<dyn DelayModel>, seed: u64, steps: usize) -> (Rollout, Vec<Vec<f32>>) {
+    let mut env =
+        DelayedEnv::new(Box::new(IndexEnv::new(2)), model, FillPolicy::Random, seed).unwrap();
+    let mut info = env.reset(Some(seed)).unwrap();
+    let mut taken: Vec<Vec<f32>> = info.actions().map(<[f32]>::to_vec).collect();
+    let mut received = Some(0);
+    let mut out = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xabc);
     for _ in 0..steps {
         let a = vec![rng.random::<f32>(), rng.random::<f32>()];
         let step = env.step(&a).unwrap();
         taken.push(a);
-        out.push((step.info, step.reward, step.received));
+        out.push((info, received, step.reward));
+        info = step.info;
+        received = step.received;
     }
     (out, taken)
 }
@@ -136,26 +167,32 @@ proptest! {
     ) {
         let model = Box::new(RandomDropping::new(d_i, d_m, mu).unwrap());
         let (infos, taken) = rollout(model, seed, 300);
-        let mut prev_reward = 0.0;
-        for (info, reward, received) in &infos {
+        let fills = &taken[..d_i];
+        prop_assert!(fills.iter().flatten().all(|a| (-1.0..=1.0).contains(a)), "fills in bounds");
+        prop_assert!(d_i == 0 || fills.iter().flatten().any(|a| *a != 0.0), "random fills");
+        let mut prev: Option<(&InfoState, f64)> = None;
+        for (info, received, reward) in &infos {
             let (t, z) = (info.time, info.delay());
             prop_assert!(d_i <= z && z <= d_i + d_m, "z = {} at t = {}", z, t);
-            if let Some(j) = received {
-                prop_assert_eq!(*j, t - d_i as u64);
-                prop_assert_eq!(info.state_time, *j);
-                if *j > 0 {
-                    prop_assert_eq!(*reward, (*j - 1) as f64);
+            match received {
+                Some(j) => {
+                    prop_assert_eq!(*j, t - d_i as u64, "a received state is s_(t-d_I)");
+                    prop_assert_eq!(info.state_time, *j);
+                    prop_assert_eq!(*reward, *j as f64, "r_t = r_(t-d_I) on receipt");
                 }
-            } else {
-                prop_assert_eq!(*reward, prev_reward);
+                None => {
+                    let (prev_info, prev_reward) = prev.unwrap();
+                    prop_assert_eq!(info.state_time, prev_info.state_time, "a drop keeps the state");
+                    prop_assert_eq!(*reward, prev_reward, "a drop repeats the reward");
+                }
             }
             prop_assert_eq!(&info.state, &vec![info.state_time as f32]);
             if z < d_i + d_m {
                 prop_assert_eq!(info.state_time, t - z as u64, "contiguous below the cap");
             }
             let expected: Vec<f32> = taken[(t as usize - z)..t as usize].concat();
-            prop_assert_eq!(&info.actions, &expected);
-            prev_reward = *reward;
+            prop_assert_eq!(&info.actions, &expected, "the actions are exactly those taken");
+            prev = Some((info, *reward));
         }
     }
 
@@ -214,7 +251,8 @@ fn episode_end_is_not_delayed() {
         Box::new(ConstantDelay { delay: 3 }),
         FillPolicy::Zeros,
         0,
-    );
+    )
+    .unwrap();
     let mut info = env.reset(None).unwrap();
     assert_eq!(info.time, 3);
     let mut steps = 0;
@@ -245,9 +283,13 @@ fn an_env_that_ends_during_every_fill_is_an_error_not_a_hang() {
         Box::new(ConstantDelay { delay: 3 }),
         FillPolicy::Zeros,
         0,
-    );
+    )
+    .unwrap();
     let err = env.reset(None).unwrap_err();
-    assert!(err.to_string().contains("initial action fill"), "{err}");
+    assert!(
+        err.is_usage() && err.to_string().contains("initial fill of 3 actions"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -257,7 +299,8 @@ fn wrong_action_length_is_an_error() {
         Box::new(ConstantDelay { delay: 1 }),
         FillPolicy::Zeros,
         0,
-    );
+    )
+    .unwrap();
     env.reset(None).unwrap();
     let err = env.step(&[0.0]).unwrap_err();
     assert!(

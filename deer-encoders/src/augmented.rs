@@ -19,6 +19,12 @@ pub struct AugmentedEncoderSpec {
 impl EncoderSpec for AugmentedEncoderSpec {
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
         let slots = self.slots.unwrap_or(ctx.max_delay);
+        if slots > deer_core::delay::MAX_DELAY {
+            return Err(Error::spec(format!(
+                "augmented encoder: slots = {slots} exceeds the largest supported delay {}",
+                deer_core::delay::MAX_DELAY
+            )));
+        }
         if slots < ctx.max_delay {
             return Err(Error::spec(format!(
                 "augmented encoder: slots = {slots} is less than the delay model's largest \

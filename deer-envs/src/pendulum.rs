@@ -22,7 +22,9 @@ const L: f64 = 1.0;
 ///
 /// The dynamics and reward follow gymnasium's arithmetic, float32 terms included; resets
 /// draw from the same law with deer's seeded RNG (not NumPy's), so to compare with
-/// gymnasium start both from one state ([`Pendulum::set_state`]).
+/// gymnasium start both from one state ([`Pendulum::set_state`]). A reset without a seed
+/// continues deer's RNG (seeded with 0 at construction), where gymnasium would seed from
+/// the OS: runs stay reproducible.
 ///
 /// Observation `[cos θ, sin θ, θ̇]` in `[-1, 1] × [-1, 1] × [-8, 8]`; action: the torque in
 /// `[-2, 2]` (clipped); reward `-(θ_n² + 0.1 θ̇² + 0.001 u²)` with `θ_n` the angle normalized
@@ -145,8 +147,9 @@ impl Env for Pendulum {
         if let Some(seed) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
-        self.theta = self.rng.random_range(-PI..=PI);
-        self.theta_dot = self.rng.random_range(-1.0..=1.0);
+        // NumPy's `uniform(low, high)` draws from [low, high).
+        self.theta = self.rng.random_range(-PI..PI);
+        self.theta_dot = self.rng.random_range(-1.0..1.0);
         Ok(self.observation())
     }
 

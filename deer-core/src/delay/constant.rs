@@ -3,8 +3,8 @@
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
-use super::{DelayEvent, DelayModel};
-use crate::error::Result;
+use super::{DelayEvent, DelayModel, MAX_DELAY};
+use crate::error::{Error, Result};
 use crate::spec::DelaySpec;
 
 /// Every state arrives exactly `delay` steps late: `i_t = (s_{t-d}, a_{t-d}, ..., a_{t-1})`.
@@ -18,6 +18,12 @@ pub struct ConstantDelaySpec {
 #[typetag::serde(name = "constant")]
 impl DelaySpec for ConstantDelaySpec {
     fn build(&self) -> Result<Box<dyn DelayModel>> {
+        if self.delay > MAX_DELAY {
+            return Err(Error::spec(format!(
+                "constant: delay = {} exceeds the largest supported delay {MAX_DELAY}",
+                self.delay
+            )));
+        }
         Ok(Box::new(ConstantDelay { delay: self.delay }))
     }
 

@@ -12,6 +12,10 @@ pub use random_dropping::{RandomDropping, RandomDroppingSpec};
 
 use rand::RngCore;
 
+/// The largest delay bound deer accepts (an information state of more actions than this
+/// is surely a mistake in a spec, and would cost memory for nothing).
+pub const MAX_DELAY: usize = 1 << 16;
+
 /// What reaches the agent at one time step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DelayEvent {

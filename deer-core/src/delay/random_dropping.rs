@@ -3,7 +3,7 @@
 use rand::{Rng, RngCore};
 use serde::{Deserialize, Serialize};
 
-use super::{DelayEvent, DelayModel};
+use super::{DelayEvent, DelayModel, MAX_DELAY};
 use crate::error::{Error, Result};
 use crate::spec::DelaySpec;
 
@@ -26,6 +26,16 @@ pub struct RandomDroppingSpec {
 
 impl RandomDroppingSpec {
     fn validate(&self) -> Result<()> {
+        if self
+            .d_i
+            .checked_add(self.d_m)
+            .is_none_or(|max| max > MAX_DELAY)
+        {
+            return Err(Error::spec(format!(
+                "random_dropping: d_i + d_m = {} + {} exceeds the largest supported delay {MAX_DELAY}",
+                self.d_i, self.d_m
+            )));
+        }
         if !(0.0..1.0).contains(&self.mu) {
             return Err(Error::spec(format!(
                 "random_dropping: mu = {} must be in [0, 1) (the drop probability)",
