@@ -7,10 +7,13 @@
 use std::io::{ErrorKind, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Parser, Subcommand};
 
 use crate::registry::{self, PluginKind};
+use crate::run_dir::RunStatus;
 use crate::trace;
 use crate::trainer::{self, TrainOptions};
 use crate::{Error, RunSpec};
@@ -65,7 +68,7 @@ pub fn main() -> ExitCode {
         Err(e) => e.exit(),
     };
     match execute(cli.command) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(if e.is_usage() { 2 } else { 1 })
@@ -73,16 +76,18 @@ pub fn main() -> ExitCode {
     }
 }
 
-fn execute(command: Command) -> crate::Result<()> {
+fn execute(command: Command) -> crate::Result<ExitCode> {
     match command {
         Command::Run {
             spec,
             runs_dir,
             quiet,
         } => run(spec.as_deref(), runs_dir, quiet),
-        Command::Check { spec } => check(&spec),
-        Command::List => list(),
-        Command::DelayTrace { spec, steps, seed } => delay_trace(&spec, steps, seed),
+        Command::Check { spec } => check(&spec).map(|()| ExitCode::SUCCESS),
+        Command::List => list().map(|()| ExitCode::SUCCESS),
+        Command::DelayTrace { spec, steps, seed } => {
+            delay_trace(&spec, steps, seed).map(|()| ExitCode::SUCCESS)
+        }
     }
 }
 
@@ -100,7 +105,8 @@ fn load(spec: Option<&Path>) -> crate::Result<RunSpec> {
     }
 }
 
-fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Result<()> {
+/// Trains; exits 130 (as after SIGINT) when Ctrl-C stopped the run early.
+fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Result<ExitCode> {
     let spec = load(spec_path)?;
     if spec_path.is_none() && !quiet {
         eprintln!("deer: no spec given, running the embedded default demo (configs/default.toml)");
@@ -110,6 +116,7 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
         &TrainOptions {
             runs_dir,
             progress: !quiet,
+            stop: Some(stop_on_ctrl_c()),
         },
     )
     .map_err(|e| e.with_origin(&origin(spec_path)))?;
@@ -129,7 +136,36 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
             last.std
         ));
     }
-    print_lines(lines)
+    let interrupted = s.status == RunStatus::Interrupted;
+    if interrupted {
+        lines.push(format!(
+            "interrupted after {} of {} steps; the checkpoint holds the agent at that step",
+            s.steps, spec.train.total_steps
+        ));
+    }
+    print_lines(lines)?;
+    Ok(if interrupted {
+        ExitCode::from(130)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// A flag that the first Ctrl-C sets (the run then stops cleanly after its current step,
+/// saving its checkpoint and summary); a second Ctrl-C exits at once with code 130.
+fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let installed = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupt: finishing the current step (Ctrl-C again to quit at once)");
+    });
+    if let Err(e) = installed {
+        eprintln!("warning: cannot catch Ctrl-C ({e}); an interrupt will end the run abruptly");
+    }
+    stop
 }
 
 /// Writes lines to stdout; a closed pipe (`deer list | head`) ends the output quietly.

@@ -110,6 +110,8 @@ impl EvalResult {
 pub enum RunStatus {
     /// Every step ran.
     Completed,
+    /// Stopped early on request (Ctrl-C); the checkpoint holds the agent at `steps`.
+    Interrupted,
     /// An error stopped it; `Summary::error` says which.
     Failed,
 }

@@ -8,6 +8,8 @@
 //! is seeded from the spec's seed, so the same spec and seed give the same numbers.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rand::SeedableRng;
@@ -24,13 +26,16 @@ use crate::rng::derive_seed;
 use crate::run_dir::{EvalResult, RunDir, RunStatus, Summary};
 use crate::run_spec::{RunComponents, RunSpec};
 
-/// Where a run writes and whether it shows progress.
+/// Where a run writes, whether it shows progress, and how to stop it early.
 #[derive(Clone, Debug)]
 pub struct TrainOptions {
     /// The folder run folders are created in.
     pub runs_dir: PathBuf,
     /// Show a progress bar (or plain progress lines when not on a terminal).
     pub progress: bool,
+    /// When this flag becomes true (e.g. on Ctrl-C) the run stops after the current step,
+    /// saves its checkpoint and records itself as interrupted.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// A finished run.
@@ -64,10 +69,11 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
         &mut state,
         &mut metrics,
         &progress,
+        options.stop.as_deref(),
     );
     progress.finish();
     let flushed = metrics.flush();
-    let summary = state.summary(result.as_ref().err());
+    let summary = state.summary(&result);
     let summary_written = run_dir.write_summary(&summary);
     // The training error matters most, then the files.
     result?;
@@ -114,15 +120,11 @@ impl LoopState {
         }
     }
 
-    fn summary(&self, error: Option<&Error>) -> Summary {
+    fn summary(&self, result: &Result<RunStatus>) -> Summary {
         Summary {
             run_name: self.run_name.clone(),
-            status: if error.is_some() {
-                RunStatus::Failed
-            } else {
-                RunStatus::Completed
-            },
-            error: error.map(|e| e.to_string()),
+            status: *result.as_ref().unwrap_or(&RunStatus::Failed),
+            error: result.as_ref().err().map(ToString::to_string),
             steps: self.steps,
             episodes: self.episodes,
             final_eval_return: self.evals.last().map(|e| e.mean),
@@ -141,7 +143,8 @@ fn run_loop(
     state: &mut LoopState,
     metrics: &mut MetricsWriter,
     progress: &Progress,
-) -> Result<()> {
+    stop: Option<&AtomicBool>,
+) -> Result<RunStatus> {
     let RunComponents {
         mut env,
         mut eval_env,
@@ -190,6 +193,7 @@ fn run_loop(
             )?;
             metrics.log(step, "charts/delayed_return", delayed_return)?;
             delayed_return = 0.0;
+            metrics.flush()?;
             info = env.reset(None)?;
             obs = encode(encoder.as_mut(), &info)?;
         } else {
@@ -221,8 +225,15 @@ fn run_loop(
             save_checkpoint(agent.as_ref(), &state.run_dir)?;
         }
         progress.update(step, state.sps(), state.evals.last().map(|e| e.mean));
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) && step < settings.total_steps {
+            progress.println(&format!(
+                "interrupted at step {step}: saving the checkpoint"
+            ));
+            save_checkpoint(agent.as_ref(), &state.run_dir)?;
+            return Ok(RunStatus::Interrupted);
+        }
     }
-    Ok(())
+    Ok(RunStatus::Completed)
 }
 
 /// Encodes `info`, checking that the encoder keeps its promised length.

@@ -68,6 +68,7 @@ fn options(dir: &std::path::Path) -> TrainOptions {
     TrainOptions {
         runs_dir: dir.to_path_buf(),
         progress: false,
+        stop: None,
     }
 }
 
@@ -183,4 +184,29 @@ fn a_bad_spec_writes_nothing() {
     let err = train(&spec, &options(dir.path())).unwrap_err();
     assert!(err.is_usage(), "{err}");
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
+}
+
+#[test]
+fn a_stop_request_ends_the_run_cleanly_with_its_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let outcome = train(
+        &spec,
+        &TrainOptions {
+            stop: Some(stop),
+            ..options(dir.path())
+        },
+    )
+    .unwrap();
+    assert_eq!(outcome.summary.status, RunStatus::Interrupted);
+    assert_eq!(outcome.summary.steps, 1);
+    assert!(
+        outcome
+            .run_dir
+            .join("checkpoint/random_agent.json")
+            .is_file()
+    );
+    let summary = std::fs::read_to_string(outcome.run_dir.join("summary.json")).unwrap();
+    assert!(summary.contains("\"status\": \"interrupted\""), "{summary}");
 }

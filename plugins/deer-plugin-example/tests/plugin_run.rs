@@ -52,6 +52,7 @@ fn a_run_spec_using_both_plugins_trains_from_toml() {
         &TrainOptions {
             runs_dir: dir.path().to_path_buf(),
             progress: false,
+            stop: None,
         },
     )
     .unwrap();
