@@ -63,14 +63,35 @@ pub struct RunSpec {
 }
 
 /// The `[delay]` table: a delay plugin plus the fill policy shared by all of them.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize)]
 pub struct DelaySection {
     /// How the initial actions `c_i` are chosen (default `random`, as in the paper).
-    #[serde(default)]
     pub fill: FillPolicy,
     /// The delay model.
     #[serde(flatten)]
     pub model: Box<dyn DelaySpec>,
+}
+
+/// Takes `fill` out of the table, then hands the rest to the delay plugin, so that the
+/// plugin's own `deny_unknown_fields` applies and its errors can name `fill` too.
+impl<'de> Deserialize<'de> for DelaySection {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let mut table = toml::Table::deserialize(deserializer)?;
+        let fill = match table.remove("fill") {
+            Some(value) => FillPolicy::deserialize(value).map_err(D::Error::custom)?,
+            None => FillPolicy::default(),
+        };
+        let model = Box::<dyn DelaySpec>::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let msg = e.to_string().trim_end().to_string();
+            if msg.contains("unknown field") {
+                D::Error::custom(format!("{msg}, or `fill` (any delay)"))
+            } else {
+                D::Error::custom(msg)
+            }
+        })?;
+        Ok(Self { fill, model })
+    }
 }
 
 impl Default for DelaySection {

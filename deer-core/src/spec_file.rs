@@ -79,10 +79,19 @@ pub fn parse<T: DeserializeOwned>(
 fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
     let message = err.message().trim_end();
     let hint = field_suggestion(message).unwrap_or_default();
-    let Some(span) = err.span() else {
-        return format!("{origin}: {message}{hint}");
-    };
     let lines: Vec<&str> = text.lines().collect();
+    let Some(span) = err.span() else {
+        // No position (an error from inside a file that is one plugin table): find the
+        // quoted key or value before any table header.
+        return match key_line_in_table(&lines, 0, message) {
+            Some(line) => format!(
+                "{origin}:{}: {message}{hint}\n    {}",
+                line + 1,
+                lines[line].trim()
+            ),
+            None => format!("{origin}: {message}{hint}"),
+        };
+    };
     let mut line = text[..span.start.min(text.len())].matches('\n').count();
     let header = lines
         .get(line)
