@@ -51,8 +51,8 @@ enum Command {
     DelayTrace {
         /// A delay spec (a bare delay table) or a run spec with a [delay] table.
         spec: PathBuf,
-        /// Env time steps to trace, the initial fill included.
-        #[arg(long, default_value_t = 20)]
+        /// Env time steps to trace, the initial fill included (at least 1).
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
         steps: u64,
         /// Seed of the delay draws.
         #[arg(long, default_value_t = 0)]
@@ -108,6 +108,12 @@ fn load(spec: Option<&Path>) -> crate::Result<RunSpec> {
 /// Trains; exits 130 (as after SIGINT) when Ctrl-C stopped the run early.
 fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Result<ExitCode> {
     let spec = load(spec_path)?;
+    if runs_dir.exists() && !runs_dir.is_dir() {
+        return Err(Error::spec(format!(
+            "--runs-dir {} exists and is not a folder",
+            runs_dir.display()
+        )));
+    }
     if spec_path.is_none() && !quiet {
         eprintln!("deer: no spec given, running the embedded default demo (configs/default.toml)");
     }
@@ -172,19 +178,20 @@ fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 fn print_lines(lines: impl IntoIterator<Item = String>) -> crate::Result<()> {
     let mut out = std::io::stdout().lock();
     for line in lines {
-        match writeln!(out, "{line}") {
-            Ok(()) => {}
-            Err(e) if e.kind() == ErrorKind::BrokenPipe => return Ok(()),
-            Err(e) => return Err(Error::io("<stdout>", e)),
+        if !write_line(&mut out, &line)? {
+            break;
         }
     }
-    out.flush().or_else(|e| {
-        if e.kind() == ErrorKind::BrokenPipe {
-            Ok(())
-        } else {
-            Err(Error::io("<stdout>", e))
-        }
-    })
+    Ok(())
+}
+
+/// Writes and flushes one line; `Ok(false)` when the reader has gone (a closed pipe).
+fn write_line(out: &mut impl Write, line: &str) -> crate::Result<bool> {
+    match writeln!(out, "{line}").and_then(|()| out.flush()) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == ErrorKind::BrokenPipe => Ok(false),
+        Err(e) => Err(Error::io("<stdout>", e)),
+    }
 }
 
 fn check(path: &Path) -> crate::Result<()> {
@@ -238,10 +245,12 @@ fn delay_trace(path: &Path, steps: u64, seed: u64) -> crate::Result<()> {
         .map_err(|e| Error::spec(format!("cannot read {origin}: {e}")))?;
     let (spec, fill) = trace::parse_delay_file(&text, &origin)?;
     let model = spec.build().map_err(|e| e.with_origin(&origin))?;
-    let rows = trace::delay_trace(model, fill, steps, seed)?;
-    let lines = rows
-        .iter()
-        .map(|row| serde_json::to_string(row).map_err(|e| Error::Other(e.to_string())))
-        .collect::<crate::Result<Vec<String>>>()?;
-    print_lines(lines)
+    let mut out = std::io::stdout().lock();
+    for row in trace::delay_trace(model, fill, steps, seed)? {
+        let line = serde_json::to_string(&row?).map_err(|e| Error::Other(e.to_string()))?;
+        if !write_line(&mut out, &line)? {
+            break;
+        }
+    }
+    Ok(())
 }

@@ -43,6 +43,11 @@ impl EnvSpec for IndexEnvSpec {
                 self.action_dim
             )));
         }
+        if self.max_episode_steps == 0 {
+            return Err(crate::Error::spec(
+                "index env: max_episode_steps must be at least 1",
+            ));
+        }
         Ok(Box::new(TimeLimit::new(
             IndexEnv::new(self.action_dim),
             self.max_episode_steps,

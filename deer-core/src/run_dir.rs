@@ -16,6 +16,12 @@ pub struct RunDir {
 impl RunDir {
     /// Creates a fresh folder for `name` under `runs_dir`.
     pub fn create(runs_dir: &Path, name: &str) -> Result<Self> {
+        if runs_dir.exists() && !runs_dir.is_dir() {
+            return Err(Error::Other(format!(
+                "the runs folder {} exists and is not a folder",
+                runs_dir.display()
+            )));
+        }
         std::fs::create_dir_all(runs_dir).map_err(|e| Error::io(runs_dir, e))?;
         for attempt in 0..10_000u32 {
             let dir_name = if attempt == 0 {

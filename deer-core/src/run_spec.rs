@@ -103,6 +103,22 @@ impl Default for DelaySection {
     }
 }
 
+/// A plugin label made safe for a folder name (a gymnasium id such as `ALE/Pong-v5` would
+/// otherwise make subfolders).
+fn file_safe(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "._-+".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(60)
+        .collect()
+}
+
 fn default_encoder() -> Box<dyn EncoderSpec> {
     Box::new(IdentityEncoderSpec {})
 }
@@ -176,6 +192,7 @@ impl RunSpec {
         let spec: RunSpec = spec_file::parse(
             text,
             origin,
+            &["train", "eval"],
             &[
                 (Some("env"), PluginKind::Env),
                 (Some("delay"), PluginKind::Delay),
@@ -215,13 +232,15 @@ impl RunSpec {
         Ok(())
     }
 
-    /// The run's name, `{env}__{agent}__{delay}__s{seed}`.
+    /// The run's name, `{env}__{agent}__{delay}__s{seed}`, safe as a folder name: each
+    /// label keeps only letters, digits and `.-_+` (others become `_`) and at most 60
+    /// characters.
     pub fn run_name(&self) -> String {
         format!(
             "{}__{}__{}__s{}",
-            self.env.label(),
-            self.agent.label(),
-            self.delay.model.label(),
+            file_safe(&self.env.label()),
+            file_safe(&self.agent.label()),
+            file_safe(&self.delay.model.label()),
             self.seed
         )
     }

@@ -14,11 +14,13 @@ use crate::registry::{self, PluginKind};
 /// file that is itself one plugin table) and its kind.
 pub type PluginTable<'a> = (Option<&'a str>, PluginKind);
 
-/// Parses `text` (from `origin`, a path or name used in messages) into `T`, checking the
-/// `type` of each listed plugin table first.
+/// Parses `text` (from `origin`, a path or name used in messages) into `T`, checking first
+/// that each key in `plain_tables` (if present) is a table, and the `type` of each listed
+/// plugin table.
 pub fn parse<T: DeserializeOwned>(
     text: &str,
     origin: &str,
+    plain_tables: &[&str],
     tables: &[PluginTable<'_>],
 ) -> Result<T> {
     let root: toml::Table = toml::from_str(text).map_err(|e| {
@@ -27,6 +29,14 @@ pub fn parse<T: DeserializeOwned>(
             e.to_string().trim_end()
         ))
     })?;
+    for &key in plain_tables {
+        if let Some(value) = root.get(key).filter(|v| !v.is_table()) {
+            return Err(Error::spec(format!(
+                "{origin}: `{key}` must be a table ([{key}] with its fields), found {}",
+                with_article(value.type_str())
+            )));
+        }
+    }
     for &(key, kind) in tables {
         let table = match key {
             None => Some(&root),
@@ -35,8 +45,9 @@ pub fn parse<T: DeserializeOwned>(
                 Some(toml::Value::Table(t)) => Some(t),
                 Some(other) => {
                     return Err(Error::spec(format!(
-                        "{origin}: `{k}` must be a table with a `type` (a {kind} plugin), found a {}",
-                        other.type_str()
+                        "{origin}: `{k}` must be a table with a `type` ({}), found {}",
+                        with_article(&format!("{kind} plugin")),
+                        with_article(other.type_str())
                     )));
                 }
             },
@@ -57,8 +68,9 @@ pub fn parse<T: DeserializeOwned>(
             }
             Some(other) => {
                 return Err(Error::spec(format!(
-                    "{origin}: in {place}: `type` must be a string naming a {kind} plugin, found a {}",
-                    other.type_str()
+                    "{origin}: in {place}: `type` must be a string naming {}, found {}",
+                    with_article(&format!("{kind} plugin")),
+                    with_article(other.type_str())
                 )));
             }
             None => {
@@ -98,9 +110,15 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
         .and_then(|l| l.trim().strip_prefix('['))
         .and_then(|h| h.split(']').next())
         .map(|h| h.trim().to_string());
+    // An unknown top-level table (`[trian]`) is reported at its own header: it is not "in" it.
+    let unknown_table = header
+        .as_deref()
+        .is_some_and(|h| message.starts_with(&format!("unknown field `{h}`")));
     // A plugin table's error points at its header, or at the start of a file that is
     // itself one plugin table: look for the quoted key or value below it.
-    let search_from = if header.is_some() {
+    let search_from = if unknown_table {
+        None
+    } else if header.is_some() {
         Some(line + 1)
     } else if span.start == 0 {
         Some(0)
@@ -110,7 +128,10 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
     if let Some(found) = search_from.and_then(|from| key_line_in_table(&lines, from, message)) {
         line = found;
     }
-    let table = header.map(|h| format!("in [{h}]: ")).unwrap_or_default();
+    let table = header
+        .filter(|_| !unknown_table)
+        .map(|h| format!("in [{h}]: "))
+        .unwrap_or_default();
     let source = lines.get(line).map(|l| l.trim()).unwrap_or_default();
     format!(
         "{origin}:{}: {table}{message}{hint}\n    {source}",
@@ -147,6 +168,16 @@ fn key_line_in_table(lines: &[&str], from: usize, message: &str) -> Option<usize
             }
         })
         .map(|(i, _)| i)
+}
+
+/// "a table", "an integer", "an env plugin".
+fn with_article(noun: &str) -> String {
+    let article = if noun.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        "an"
+    } else {
+        "a"
+    };
+    format!("{article} {noun}")
 }
 
 /// The 1-based line of the `type = ...` key inside table `key` (or before any table header

@@ -61,46 +61,80 @@ pub fn parse_delay_file(text: &str, origin: &str) -> Result<(Box<dyn DelaySpec>,
         ))
     })?;
     let section = if matches!(root.get("delay"), Some(toml::Value::Table(_))) {
-        spec_file::parse::<DelayOnly>(text, origin, &[(Some("delay"), PluginKind::Delay)])?.delay
+        spec_file::parse::<DelayOnly>(text, origin, &[], &[(Some("delay"), PluginKind::Delay)])?
+            .delay
     } else {
-        spec_file::parse::<DelaySection>(text, origin, &[(None, PluginKind::Delay)])?
+        spec_file::parse::<DelaySection>(text, origin, &[], &[(None, PluginKind::Delay)])?
     };
     Ok((section.model, section.fill))
 }
 
 /// Traces `steps` env time steps (the initial fill included) of `model` on an
-/// [`IndexEnv`], whose states and actions are their own time indices.
+/// [`IndexEnv`], whose states and actions are their own time indices. The rows are
+/// produced one at a time, in constant memory, so a long trace can be streamed.
 pub fn delay_trace(
     model: Box<dyn DelayModel>,
     fill: FillPolicy,
     steps: u64,
     seed: u64,
-) -> Result<Vec<TraceRow>> {
+) -> Result<DelayTrace> {
     let mut env = DelayedEnv::new(Box::new(IndexEnv::new(1)), model, fill, seed)?;
-    let mut info = env.reset(Some(seed))?;
-    let z0 = info.delay();
-    let mut rows: Vec<TraceRow> = (0..z0 as u64)
-        .take(steps as usize)
-        .map(|t| TraceRow {
+    let info = env.reset(Some(seed))?;
+    Ok(DelayTrace {
+        env,
+        fill_steps: info.delay() as u64,
+        info,
+        received: Some(0),
+        t: 0,
+        steps,
+    })
+}
+
+/// The rows of a delay trace, as [`delay_trace`] makes them.
+pub struct DelayTrace {
+    env: DelayedEnv,
+    fill_steps: u64,
+    info: InfoState,
+    received: Option<u64>,
+    t: u64,
+    steps: u64,
+}
+
+impl Iterator for DelayTrace {
+    type Item = Result<TraceRow>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.t >= self.steps {
+            return None;
+        }
+        let t = self.t;
+        self.t += 1;
+        if t < self.fill_steps {
+            return Some(Ok(TraceRow {
+                t,
+                z: self.fill_steps as usize,
+                received: None,
+                info: None,
+                fill: true,
+            }));
+        }
+        let row = TraceRow {
             t,
-            z: z0,
-            received: None,
-            info: None,
-            fill: true,
-        })
-        .collect();
-    let mut received = Some(0);
-    while (rows.len() as u64) < steps {
-        rows.push(TraceRow {
-            t: info.time,
-            z: info.delay(),
-            received,
-            info: Some(InfoComposition::from(&info)),
+            z: self.info.delay(),
+            received: self.received,
+            info: Some(InfoComposition::from(&self.info)),
             fill: false,
-        });
-        let out = env.step(&[info.time as f32])?;
-        received = out.received;
-        info = out.info;
+        };
+        // Step only when another row needs the next information state.
+        if self.t < self.steps {
+            match self.env.step(&[t as f32]) {
+                Ok(out) => {
+                    self.received = out.received;
+                    self.info = out.info;
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        Some(Ok(row))
     }
-    Ok(rows)
 }

@@ -208,7 +208,17 @@ fn run_loop(
         }
         let eval_due = spec.eval.every > 0 && step % spec.eval.every == 0;
         if eval_due || step == settings.total_steps {
-            let result = evaluate(spec, &mut eval_env, encoder.as_mut(), agent.as_mut(), step)?;
+            let evaluated = evaluate(
+                spec,
+                &mut eval_env,
+                encoder.as_mut(),
+                agent.as_mut(),
+                step,
+                stop,
+            )?;
+            let Some(result) = evaluated else {
+                return interrupt(agent.as_ref(), state, progress);
+            };
             metrics.log(step, "eval/return_mean", result.mean)?;
             metrics.log(step, "eval/return_std", result.std)?;
             metrics.flush()?;
@@ -225,15 +235,21 @@ fn run_loop(
             save_checkpoint(agent.as_ref(), &state.run_dir)?;
         }
         progress.update(step, state.sps(), state.evals.last().map(|e| e.mean));
-        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) && step < settings.total_steps {
-            progress.println(&format!(
-                "interrupted at step {step}: saving the checkpoint"
-            ));
-            save_checkpoint(agent.as_ref(), &state.run_dir)?;
-            return Ok(RunStatus::Interrupted);
+        if stop_requested(stop) && step < settings.total_steps {
+            return interrupt(agent.as_ref(), state, progress);
         }
     }
     Ok(RunStatus::Completed)
+}
+
+/// Ends an interrupted run: the checkpoint holds the agent after `state.steps` steps.
+fn interrupt(agent: &dyn Agent, state: &LoopState, progress: &Progress) -> Result<RunStatus> {
+    progress.println(&format!(
+        "interrupted at step {}: saving the checkpoint",
+        state.steps
+    ));
+    save_checkpoint(agent, &state.run_dir)?;
+    Ok(RunStatus::Interrupted)
 }
 
 /// Encodes `info`, checking that the encoder keeps its promised length.
@@ -251,19 +267,24 @@ fn encode(encoder: &mut dyn Encoder, info: &InfoState) -> Result<Vec<f32>> {
 
 /// Runs the spec's deterministic evaluation episodes; the same seeds every time, so
 /// evaluations along a run are comparable.
+/// `None` when a stop request cut the evaluation short.
 fn evaluate(
     spec: &RunSpec,
     env: &mut DelayedEnv,
     encoder: &mut dyn Encoder,
     agent: &mut dyn Agent,
     step: u64,
-) -> Result<EvalResult> {
+    stop: Option<&AtomicBool>,
+) -> Result<Option<EvalResult>> {
     let eval_seed = derive_seed(spec.seed, "eval");
     env.reseed(derive_seed(eval_seed, "delay"));
-    let mut returns = Vec::with_capacity(spec.eval.episodes as usize);
+    let mut returns = Vec::new();
     for episode in 0..spec.eval.episodes {
         let mut info = env.reset(Some(derive_seed(eval_seed, &format!("episode{episode}"))))?;
         loop {
+            if stop_requested(stop) {
+                return Ok(None);
+            }
             let obs = encode(encoder, &info)?;
             let action = agent.act(&obs, &info, ActMode::Deterministic)?;
             let out = env.step(&action)?;
@@ -274,7 +295,12 @@ fn evaluate(
         }
         returns.push(env.episode_return());
     }
-    Ok(EvalResult::new(step, returns))
+    Ok(Some(EvalResult::new(step, returns)))
+}
+
+/// Whether the run was asked to stop.
+fn stop_requested(stop: Option<&AtomicBool>) -> bool {
+    stop.is_some_and(|s| s.load(Ordering::Relaxed))
 }
 
 /// Writes the agent's checkpoint into `checkpoint.tmp`, then swaps it in; a crash while

@@ -57,12 +57,14 @@ fn row(t: u64, z: usize, received: Option<u64>, info: Option<(u64, &[u64])>) -> 
 /// information states None, (s_0, a_0), (s_0, a_0, a_1), (s_0, a_1, a_2), (s_3, a_3).
 #[test]
 fn reproduces_the_appendix_example_table() {
-    let rows = delay_trace(
+    let rows: Vec<TraceRow> = delay_trace(
         scripted(1, 1, &[true, true, false, false]),
         FillPolicy::Random,
         5,
         0,
     )
+    .unwrap()
+    .collect::<Result<_, _>>()
     .unwrap();
     let expected = vec![
         row(0, 1, None, None),
@@ -92,6 +94,15 @@ impl Env for RewardOffset {
         step.reward += 100.0;
         Ok(step)
     }
+}
+
+#[test]
+fn traces_stream_in_constant_memory() {
+    let model = Box::new(RandomDropping::new(2, 2, 0.4).unwrap());
+    let rows = delay_trace(model, FillPolicy::Zeros, u64::MAX, 0).unwrap();
+    let first: Vec<TraceRow> = rows.take(4).collect::<Result<_, _>>().unwrap();
+    assert_eq!(first.len(), 4);
+    assert!(first[0].fill && first[1].fill && !first[2].fill);
 }
 
 /// The same example seen by an agent: the states and actions themselves, and the

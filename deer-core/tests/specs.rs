@@ -65,3 +65,37 @@ fn defaults_fill_everything_but_the_env() {
         "{text}"
     );
 }
+
+#[test]
+fn plain_tables_must_be_tables_and_unknown_tables_read_well() {
+    let msg = parse_err("eval = [1]\n[env]\ntype = \"index\"\n");
+    assert_eq!(
+        msg,
+        "run.toml: `eval` must be a table ([eval] with its fields), found an array"
+    );
+    let msg = parse_err("env = 3\n");
+    assert!(
+        msg.ends_with("must be a table with a `type` (an env plugin), found an integer"),
+        "{msg}"
+    );
+    let msg = parse_err("[env]\ntype = \"index\"\n[trian]\ntotal_steps = 3\n");
+    assert!(
+        msg.starts_with("run.toml:3: unknown field `trian`"),
+        "{msg}"
+    );
+    assert!(msg.contains("did you mean `train`?"), "{msg}");
+    let msg = parse_err(
+        "[env]\ntype = \"index\"\n[delay]\ntype = \"constant\"\ndelay = 1\nfil = \"zeros\"\n",
+    );
+    assert!(
+        msg.contains("or `fill` (any delay); did you mean `fill`?"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn run_names_are_safe_folder_names() {
+    let text = "[env]\ntype = \"index\"\n[delay]\ntype = \"random_dropping\"\nd_i = 1\nd_m = 1\nmu = 1e-320\n";
+    let spec = RunSpec::from_toml_str(text, "run.toml").unwrap();
+    assert_eq!(spec.run_name(), "index__random__rd1-1-1e-320__s0");
+}

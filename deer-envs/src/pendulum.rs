@@ -57,6 +57,11 @@ impl EnvSpec for PendulumSpec {
                 self.g
             )));
         }
+        if self.max_episode_steps == 0 {
+            return Err(Error::spec(
+                "pendulum: max_episode_steps must be at least 1",
+            ));
+        }
         Ok(Box::new(TimeLimit::new(
             Pendulum::new(self.g),
             self.max_episode_steps,

@@ -67,7 +67,8 @@ impl DelaySpec for RandomDroppingSpec {
     }
 
     fn label(&self) -> String {
-        format!("rd{}-{}-{}", self.d_i, self.d_m, self.mu)
+        // `{:?}` keeps odd values short (1e-320, not 320 digits); 0.4 stays "0.4".
+        format!("rd{}-{}-{:?}", self.d_i, self.d_m, self.mu)
     }
 }
 

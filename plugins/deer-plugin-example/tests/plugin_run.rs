@@ -72,7 +72,10 @@ fn a_run_spec_using_both_plugins_trains_from_toml() {
 #[test]
 fn markov_delays_stay_on_the_chain() {
     let (model, fill) = trace::parse_delay_file(SPEC, "plugin.toml").unwrap();
-    let rows = trace::delay_trace(model.build().unwrap(), fill, 500, 3).unwrap();
+    let rows: Vec<trace::TraceRow> = trace::delay_trace(model.build().unwrap(), fill, 500, 3)
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     let mut seen = std::collections::BTreeSet::new();
     for row in rows.iter().filter(|r| !r.fill) {
         seen.insert(row.z);
