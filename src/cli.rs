@@ -70,7 +70,7 @@ pub fn main() -> ExitCode {
     match execute(cli.command) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e}");
+            to_stderr(&format!("error: {e}"));
             ExitCode::from(if e.is_usage() { 2 } else { 1 })
         }
     }
@@ -115,7 +115,7 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
         )));
     }
     if spec_path.is_none() && !quiet {
-        eprintln!("deer: no spec given, running the embedded default demo (configs/default.toml)");
+        to_stderr("deer: no spec given, running the embedded default demo (configs/default.toml)");
     }
     let outcome = trainer::train(
         &spec,
@@ -166,12 +166,19 @@ fn stop_on_ctrl_c() -> Arc<AtomicBool> {
         if flag.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\ninterrupt: finishing the current step (Ctrl-C again to quit at once)");
+        to_stderr("\ninterrupt: finishing the current step (Ctrl-C again to quit at once)");
     });
     if let Err(e) = installed {
-        eprintln!("warning: cannot catch Ctrl-C ({e}); an interrupt will end the run abruptly");
+        to_stderr(&format!(
+            "warning: cannot catch Ctrl-C ({e}); an interrupt will end the run abruptly"
+        ));
     }
     stop
+}
+
+/// Writes a line to stderr; a closed stderr is ignored rather than a panic.
+fn to_stderr(line: &str) {
+    let _ = writeln!(std::io::stderr(), "{line}");
 }
 
 /// Writes lines to stdout; a closed pipe (`deer list | head`) ends the output quietly.

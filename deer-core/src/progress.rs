@@ -1,6 +1,6 @@
 //! [`Progress`]: an `indicatif` bar on a terminal, plain lines otherwise.
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -50,7 +50,9 @@ impl Progress {
                 } else {
                     0.0
                 };
-                eprintln!(
+                // A closed stderr must not stop training: ignore write errors.
+                let _ = writeln!(
+                    std::io::stderr(),
                     "step {step}/{} | {sps:.0} steps/s | eval {eval} | ETA {eta:.0}s",
                     self.total
                 );
@@ -63,7 +65,9 @@ impl Progress {
     pub fn println(&self, line: &str) {
         match &self.bar {
             Some(bar) => bar.println(line),
-            None if self.enabled => eprintln!("{line}"),
+            None if self.enabled => {
+                let _ = writeln!(std::io::stderr(), "{line}");
+            }
             None => {}
         }
     }

@@ -73,13 +73,16 @@ pub struct DelaySection {
 }
 
 /// Takes `fill` out of the table, then hands the rest to the delay plugin, so that the
-/// plugin's own `deny_unknown_fields` applies and its errors can name `fill` too.
+/// plugin's own `deny_unknown_fields` applies and its errors can name `fill` too. The
+/// table goes through `toml::Table`, so it holds what TOML can (no `null`, integers up
+/// to `i64::MAX`) whatever the input format.
 impl<'de> Deserialize<'de> for DelaySection {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         use serde::de::Error as _;
         let mut table = toml::Table::deserialize(deserializer)?;
         let fill = match table.remove("fill") {
-            Some(value) => FillPolicy::deserialize(value).map_err(D::Error::custom)?,
+            Some(value) => FillPolicy::deserialize(value)
+                .map_err(|e| D::Error::custom(format!("`fill`: {}", e.to_string().trim_end())))?,
             None => FillPolicy::default(),
         };
         let model = Box::<dyn DelaySpec>::deserialize(toml::Value::Table(table)).map_err(|e| {

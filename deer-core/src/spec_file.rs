@@ -110,10 +110,12 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
         .and_then(|l| l.trim().strip_prefix('['))
         .and_then(|h| h.split(']').next())
         .map(|h| h.trim().to_string());
-    // An unknown top-level table (`[trian]`) is reported at its own header: it is not "in" it.
-    let unknown_table = header
-        .as_deref()
-        .is_some_and(|h| message.starts_with(&format!("unknown field `{h}`")));
+    // An unknown top-level table (`[trian]`) is reported at its own header: it is not "in"
+    // it. (A key inside the table with the table's own name is an ordinary unknown field.)
+    let unknown_table = header.as_deref().is_some_and(|h| {
+        message.starts_with(&format!("unknown field `{h}`"))
+            && key_line_in_table(&lines, line + 1, message).is_none()
+    });
     // A plugin table's error points at its header, or at the start of a file that is
     // itself one plugin table: look for the quoted key or value below it.
     let search_from = if unknown_table {
@@ -140,13 +142,18 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
 }
 
 /// The line, from `from` to the next table header, of the key or value the serde
-/// `message` quotes (`unknown field `x``, `integer `-1``, `string "x"`...).
+/// `message` quotes (`unknown field `x``, a leading `` `x`: ``, `integer `-1``,
+/// `string "x"`...). Values must match whole; comment lines are skipped.
 fn key_line_in_table(lines: &[&str], from: usize, message: &str) -> Option<usize> {
     let quoted = |open: &str, close: char| -> Option<String> {
         let rest = message.split(open).nth(1)?;
         rest.split(close).next().map(str::to_string)
     };
-    let field = quoted("unknown field `", '`');
+    let field = quoted("unknown field `", '`').or_else(|| {
+        let rest = message.strip_prefix('`')?;
+        let (name, after) = rest.split_once('`')?;
+        after.starts_with(':').then(|| name.to_string())
+    });
     let value = quoted("integer `", '`')
         .or_else(|| quoted("floating point `", '`'))
         .or_else(|| quoted("boolean `", '`'))
@@ -157,13 +164,15 @@ fn key_line_in_table(lines: &[&str], from: usize, message: &str) -> Option<usize
         .enumerate()
         .skip(from)
         .take_while(|(_, l)| !l.trim_start().starts_with('['))
+        .filter(|(_, l)| !l.trim_start().starts_with('#'))
         .find(|(_, l)| {
             let Some((key, val)) = l.split_once('=') else {
                 return false;
             };
+            let val = val.split(" #").next().unwrap_or(val).trim();
             match (&field, &value) {
                 (Some(f), _) => key.trim() == f,
-                (None, Some(v)) => val.trim().starts_with(v.as_str()),
+                (None, Some(v)) => val == v,
                 (None, None) => false,
             }
         })
@@ -242,6 +251,29 @@ mod tests {
         let msg = describe(text, "f.toml", &err);
         assert!(
             msg.starts_with("f.toml:5: in [delay]: invalid value: integer `-1`"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn line_finding_matches_whole_values_and_own_name_keys() {
+        let lines = [
+            "[delay]",
+            "# d_i = 1",
+            "d_i = 10",
+            "d_m = 1 # one",
+            "mu = 0.5",
+        ];
+        assert_eq!(
+            key_line_in_table(&lines, 1, "invalid value: integer `1`"),
+            Some(3)
+        );
+        assert_eq!(key_line_in_table(&lines, 1, "`mu`: bad"), Some(4));
+        let text = "[env]\ntype = \"index\"\n[delay]\ntype = \"random_dropping\"\ndelay = 3\n";
+        let err = toml::from_str::<crate::RunSpec>(text).err().unwrap();
+        let msg = describe(text, "f.toml", &err);
+        assert!(
+            msg.starts_with("f.toml:5: in [delay]: unknown field `delay`"),
             "{msg}"
         );
     }

@@ -132,7 +132,10 @@ impl Iterator for DelayTrace {
                     self.received = out.received;
                     self.info = out.info;
                 }
-                Err(e) => return Some(Err(e)),
+                Err(e) => {
+                    self.t = self.steps; // nothing sensible follows a failed step
+                    return Some(Err(e));
+                }
             }
         }
         Some(Ok(row))

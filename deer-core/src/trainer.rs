@@ -53,14 +53,27 @@ pub struct RunOutcome {
 /// training is recorded in `summary.json` (`status = "failed"`) beside the metrics
 /// written so far, then returned.
 pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
+    spec.validate()?;
+    let resolved = spec.to_toml()?;
     let mut components = spec.build()?;
     // The first reset runs the initial fill: a delay too long for the episodes fails here,
     // before anything is written.
     let first_info = components.env.reset(Some(derive_seed(spec.seed, "env")))?;
+    if stop_requested(options.stop.as_deref()) {
+        return Err(Error::Other("interrupted before the run started".into()));
+    }
     let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
-    RunDir::write_atomic(&run_dir.spec_path(), spec.to_toml()?.as_bytes())?;
-    let mut metrics = MetricsWriter::create(&run_dir.metrics_path())?;
     let mut state = LoopState::new(spec, &run_dir);
+    let setup = RunDir::write_atomic(&run_dir.spec_path(), resolved.as_bytes())
+        .and_then(|()| MetricsWriter::create(&run_dir.metrics_path()));
+    let mut metrics = match setup {
+        Ok(metrics) => metrics,
+        Err(e) => {
+            // Best effort: the folder says why it is empty; the setup error is what matters.
+            let _ = run_dir.write_summary(&state.summary(RunStatus::Failed, Some(&e)));
+            return Err(e);
+        }
+    };
     let progress = Progress::new(spec.train.total_steps, options.progress);
     let result = run_loop(
         spec,
@@ -70,14 +83,16 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
         &mut metrics,
         &progress,
         options.stop.as_deref(),
-    );
+    )
+    .and_then(|status| metrics.flush().map(|()| status));
     progress.finish();
-    let flushed = metrics.flush();
-    let summary = state.summary(&result);
+    let summary = match &result {
+        Ok(status) => state.summary(*status, None),
+        Err(e) => state.summary(RunStatus::Failed, Some(e)),
+    };
     let summary_written = run_dir.write_summary(&summary);
-    // The training error matters most, then the files.
+    // The training error matters most, then the summary file.
     result?;
-    flushed?;
     summary_written?;
     Ok(RunOutcome {
         run_dir: run_dir.path().to_path_buf(),
@@ -120,11 +135,11 @@ impl LoopState {
         }
     }
 
-    fn summary(&self, result: &Result<RunStatus>) -> Summary {
+    fn summary(&self, status: RunStatus, error: Option<&Error>) -> Summary {
         Summary {
             run_name: self.run_name.clone(),
-            status: *result.as_ref().unwrap_or(&RunStatus::Failed),
-            error: result.as_ref().err().map(ToString::to_string),
+            status,
+            error: error.map(ToString::to_string),
             steps: self.steps,
             episodes: self.episodes,
             final_eval_return: self.evals.last().map(|e| e.mean),

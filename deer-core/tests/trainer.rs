@@ -3,6 +3,9 @@
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use deer_core::run_dir::{RunStatus, Summary};
 use deer_core::trainer::{TrainOptions, train};
 use deer_core::{BoxSpace, Env, EnvSpec, Error, Result, RunSpec, Step};
@@ -186,11 +189,57 @@ fn a_bad_spec_writes_nothing() {
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
 }
 
+/// The stop flag of the test below, raised by the `test_stopper` env at step 30, as a
+/// Ctrl-C handler would from another thread.
+static STOP: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+
+#[derive(Debug, Serialize, Deserialize)]
+struct StopperEnvSpec {}
+
+#[typetag::serde(name = "test_stopper")]
+impl EnvSpec for StopperEnvSpec {
+    fn build(&self) -> Result<Box<dyn Env>> {
+        Ok(Box::new(StopperEnv {
+            inner: deer_core::index_env::IndexEnv::new(1),
+            t: 0,
+        }))
+    }
+}
+
+deer_core::register_plugin!(Env, "test_stopper", "test env that raises STOP at step 30");
+
+struct StopperEnv {
+    inner: deer_core::index_env::IndexEnv,
+    t: u64,
+}
+
+impl Env for StopperEnv {
+    fn observation_space(&self) -> &BoxSpace {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> &BoxSpace {
+        self.inner.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        self.t += 1;
+        if self.t == 30 {
+            STOP.get().unwrap().store(true, Ordering::SeqCst);
+        }
+        self.inner.step(action)
+    }
+}
+
 #[test]
 fn a_stop_request_ends_the_run_cleanly_with_its_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let text = "[env]\ntype = \"test_stopper\"\n[train]\ntotal_steps = 100\n[eval]\nevery = 0\n";
+    let spec = RunSpec::from_toml_str(text, "stop.toml").unwrap();
+    let stop = STOP
+        .get_or_init(|| Arc::new(AtomicBool::new(false)))
+        .clone();
     let outcome = train(
         &spec,
         &TrainOptions {
@@ -200,7 +249,8 @@ fn a_stop_request_ends_the_run_cleanly_with_its_checkpoint() {
     )
     .unwrap();
     assert_eq!(outcome.summary.status, RunStatus::Interrupted);
-    assert_eq!(outcome.summary.steps, 1);
+    assert_eq!(outcome.summary.steps, 30);
+    assert!(outcome.summary.evals.is_empty());
     assert!(
         outcome
             .run_dir
@@ -209,4 +259,21 @@ fn a_stop_request_ends_the_run_cleanly_with_its_checkpoint() {
     );
     let summary = std::fs::read_to_string(outcome.run_dir.join("summary.json")).unwrap();
     assert!(summary.contains("\"status\": \"interrupted\""), "{summary}");
+}
+
+#[test]
+fn a_stop_request_before_the_start_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let options = TrainOptions {
+        stop: Some(Arc::new(AtomicBool::new(true))),
+        ..options(dir.path())
+    };
+    let err = train(&spec, &options).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("interrupted before the run started"),
+        "{err}"
+    );
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
 }

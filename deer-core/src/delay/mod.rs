@@ -19,7 +19,8 @@ pub const MAX_DELAY: usize = 1 << 16;
 /// What reaches the agent at one time step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DelayEvent {
-    /// The state `s_{t-delay}` arrives (and with it the reward `r_{t-delay-1}`).
+    /// The state `s_{t-delay}` arrives; its reward `r_{t-delay}` becomes the delayed reward
+    /// of the step taken on this information state.
     /// A state no newer than the one already held counts as [`DelayEvent::Drop`].
     Receive {
         /// Its age `t - j` on arrival; at most [`DelayModel::max_delay`].
