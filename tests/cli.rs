@@ -174,57 +174,32 @@ fn the_same_spec_and_seed_give_the_same_numbers() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let spec = root.join("configs/pendulum-random-dropping.toml");
     let dir = tempfile::tempdir().unwrap();
-    let mut metrics = Vec::new();
-    for _ in 0..2 {
-        let out = deer(
-            &[
-                "run",
-                spec.to_str().unwrap(),
-                "--runs-dir",
-                "runs",
-                "--quiet",
-            ],
-            dir.path(),
-        );
-        assert!(out.status.success(), "{}", stderr(&out));
-        let path = stdout(&out)
-            .lines()
-            .find_map(|l| l.strip_prefix("run folder: "))
-            .map(str::to_string)
-            .unwrap();
-        let csv = std::fs::read_to_string(dir.path().join(path).join("metrics.csv")).unwrap();
-        // Wall-clock metrics differ from run to run; everything else must not.
-        let kept: Vec<String> = csv
-            .lines()
-            .filter(|l| !l.contains(",time/"))
-            .map(str::to_string)
-            .collect();
-        metrics.push(kept);
-    }
-    assert!(metrics[0].len() > 10);
-    assert_eq!(metrics[0], metrics[1]);
+    let first = run_metrics(spec.to_str().unwrap(), dir.path());
+    assert!(first.len() > 10);
+    assert_eq!(run_metrics(spec.to_str().unwrap(), dir.path()), first);
     // ... and another seed gives other numbers.
-    let other = dir.path().join("other.toml");
     let text = std::fs::read_to_string(&spec)
         .unwrap()
         .replace("seed = 1", "seed = 2");
-    std::fs::write(&other, text).unwrap();
-    let out = deer(
-        &["run", "other.toml", "--runs-dir", "runs", "--quiet"],
-        dir.path(),
-    );
+    std::fs::write(dir.path().join("other.toml"), text).unwrap();
+    assert_ne!(run_metrics("other.toml", dir.path()), first);
+}
+
+/// Runs `spec` in `dir` and returns its metrics.csv rows, less the wall-clock ones
+/// (which differ from run to run; everything else must not).
+fn run_metrics(spec: &str, dir: &Path) -> Vec<String> {
+    let out = deer(&["run", spec, "--runs-dir", "runs", "--quiet"], dir);
     assert!(out.status.success(), "{}", stderr(&out));
-    let csv = std::fs::read_to_string(
-        dir.path()
-            .join("runs/pendulum__random__rd2-4-0.4__s2/metrics.csv"),
-    )
-    .unwrap();
-    let kept: Vec<String> = csv
+    let path = stdout(&out)
         .lines()
+        .find_map(|l| l.strip_prefix("run folder: "))
+        .map(str::to_string)
+        .unwrap();
+    let csv = std::fs::read_to_string(dir.join(path).join("metrics.csv")).unwrap();
+    csv.lines()
         .filter(|l| !l.contains(",time/"))
         .map(str::to_string)
-        .collect();
-    assert_ne!(kept, metrics[0]);
+        .collect()
 }
 
 #[test]
