@@ -40,6 +40,22 @@ pub trait Env: Send {
 
     /// Applies `action` and advances one step. An action of the wrong length is an error.
     fn step(&mut self, action: &[f32]) -> Result<Step>;
+
+    /// The simulator's state (for MuJoCo envs `qpos` then `qvel`), or `None` if the env does
+    /// not expose one. With [`Env::set_sim_state`] it starts two implementations of one env
+    /// from the same state (`deer env verify`).
+    fn sim_state(&self) -> Option<Vec<f64>> {
+        None
+    }
+
+    /// Sets the state from [`Env::sim_state`]'s layout and returns the observation there.
+    /// The default is an error: the env has no settable state.
+    fn set_sim_state(&mut self, state: &[f64]) -> Result<Vec<f64>> {
+        let _ = state;
+        Err(crate::Error::Other(
+            "this environment does not expose a settable simulator state".into(),
+        ))
+    }
 }
 
 impl<E: Env + ?Sized> Env for Box<E> {
@@ -54,5 +70,13 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn step(&mut self, action: &[f32]) -> Result<Step> {
         (**self).step(action)
+    }
+
+    fn sim_state(&self) -> Option<Vec<f64>> {
+        (**self).sim_state()
+    }
+
+    fn set_sim_state(&mut self, state: &[f64]) -> Result<Vec<f64>> {
+        (**self).set_sim_state(state)
     }
 }

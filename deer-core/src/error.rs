@@ -58,6 +58,14 @@ impl Error {
         }
     }
 
+    /// An environment failure of `env` (a plugin name or gymnasium id).
+    pub fn env(env: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Env {
+            env: env.into(),
+            message: message.into(),
+        }
+    }
+
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {

@@ -38,7 +38,7 @@ pub use error::{Error, Result};
 pub use info_state::InfoState;
 pub use run_spec::RunSpec;
 pub use space::BoxSpace;
-pub use spec::{AgentSpec, DelaySpec, EncoderSpec, EnvSpec};
+pub use spec::{AgentSpec, DelaySpec, EncoderSpec, EnvSpec, GymnasiumEquivalent};
 pub use time_limit::TimeLimit;
 
 #[doc(hidden)]

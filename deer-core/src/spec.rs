@@ -25,6 +25,46 @@ pub trait EnvSpec: Debug + Send + Sync {
     fn label(&self) -> String {
         self.typetag_name().to_string()
     }
+
+    /// The gymnasium env that this one ports, with the same arguments, if any: what
+    /// `deer env verify` compares it with.
+    fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
+        Ok(None)
+    }
+}
+
+/// A gymnasium env and the arguments that make it the same as a native port.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GymnasiumEquivalent {
+    /// The registered id, e.g. `HalfCheetah-v5`.
+    pub id: String,
+    /// Keyword arguments of `gymnasium.make`, as JSON values.
+    pub kwargs: serde_json::Map<String, serde_json::Value>,
+    /// The time limit (`gymnasium.make(..., max_episode_steps=...)`).
+    pub max_episode_steps: u64,
+}
+
+impl GymnasiumEquivalent {
+    /// The equivalent of a port whose spec fields are gymnasium's constructor arguments,
+    /// plus `max_episode_steps`: every field becomes a kwarg except that one.
+    pub fn from_spec<S: serde::Serialize>(id: &str, spec: &S) -> Result<Self> {
+        let value = serde_json::to_value(spec)
+            .map_err(|e| crate::Error::spec(format!("{id}: cannot serialize the spec: {e}")))?;
+        let serde_json::Value::Object(mut kwargs) = value else {
+            return Err(crate::Error::spec(format!("{id}: the spec is not a table")));
+        };
+        let max_episode_steps = kwargs
+            .remove("max_episode_steps")
+            .and_then(|v| v.as_u64())
+            .ok_or_else(|| {
+                crate::Error::spec(format!("{id}: the spec has no max_episode_steps"))
+            })?;
+        Ok(Self {
+            id: id.to_string(),
+            kwargs,
+            max_episode_steps,
+        })
+    }
 }
 
 /// Builds a [`DelayModel`].

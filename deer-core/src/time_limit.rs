@@ -56,6 +56,15 @@ impl<E: Env> Env for TimeLimit<E> {
         }
         Ok(step)
     }
+
+    fn sim_state(&self) -> Option<Vec<f64>> {
+        self.inner.sim_state()
+    }
+
+    /// Sets the inner state; the step count is kept (only a reset restarts it).
+    fn set_sim_state(&mut self, state: &[f64]) -> Result<Vec<f64>> {
+        self.inner.set_sim_state(state)
+    }
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 
 use std::f64::consts::PI;
 
-use deer_core::{BoxSpace, Env, EnvSpec, Error, Result, Step, TimeLimit};
+use deer_core::{BoxSpace, Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step, TimeLimit};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -66,6 +66,10 @@ impl EnvSpec for PendulumSpec {
             Pendulum::new(self.g),
             self.max_episode_steps,
         )))
+    }
+
+    fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
+        GymnasiumEquivalent::from_spec("Pendulum-v1", self).map(Some)
     }
 }
 
@@ -178,6 +182,22 @@ impl Env for Pendulum {
             terminated: false,
             truncated: false,
         })
+    }
+
+    /// `[θ, θ̇]`, gymnasium's `unwrapped.state`.
+    fn sim_state(&self) -> Option<Vec<f64>> {
+        Some(vec![self.theta, self.theta_dot])
+    }
+
+    fn set_sim_state(&mut self, state: &[f64]) -> Result<Vec<f64>> {
+        let &[theta, theta_dot] = state else {
+            return Err(Error::env(
+                "pendulum",
+                format!("a state is [θ, θ̇], got {} values", state.len()),
+            ));
+        };
+        self.set_state(theta, theta_dot);
+        Ok(self.observation())
     }
 }
 

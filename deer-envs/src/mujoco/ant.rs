@@ -1,0 +1,249 @@
+//! `ant`: gymnasium's Ant-v5, natively.
+
+use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::common::{clip, range_kwarg};
+use super::env::{MujocoEnv, MujocoTask};
+use super::half_cheetah::control_cost;
+use super::sim::MujocoSim;
+use crate::numpy_sum::numpy_sum_of_squares;
+
+/// A body of the model, by id or by name (gymnasium's `main_body: int | str`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum BodyRef {
+    /// The body's id (0 is the world).
+    Id(usize),
+    /// The body's name.
+    Name(String),
+}
+
+/// gymnasium's Ant-v5 with its constructor arguments (defaults as gymnasium's).
+///
+/// Reward `forward_reward_weight * ẋ + healthy_reward * is_healthy - (ctrl_cost_weight * Σ a²
+/// + contact_cost_weight * Σ f²)`, where `ẋ` is the x velocity of `main_body`, the control
+/// cost is in float32 (as NumPy computes it for a float32 action) and `f` are the `cfrc_ext`
+/// of every body (the world too) clipped to `contact_force_range`; terminates when unhealthy
+/// (if `terminate_when_unhealthy`): healthy is `qpos` and `qvel` finite and the height `qpos[2]`
+/// inside the closed `healthy_z_range`. Observation `qpos[2..]` (all of `qpos` without
+/// `exclude_current_positions_from_observation`), `qvel`, then the clipped `cfrc_ext` of the
+/// bodies but the world (with `include_cfrc_ext_in_observation`): 105 values; reset noise
+/// `U[-s, s)` on `qpos`, `s N(0, 1)` on `qvel`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AntSpec {
+    /// The MuJoCo model: a gymnasium asset name or a path (default `ant.xml`).
+    pub xml_file: String,
+    /// Physics steps per env step (default 5).
+    pub frame_skip: u32,
+    /// Weight of the forward velocity (default 1.0; gymnasium writes the int 1).
+    pub forward_reward_weight: f64,
+    /// Weight of the control cost (default 0.5).
+    pub ctrl_cost_weight: f64,
+    /// Weight of the contact cost (default 5e-4).
+    pub contact_cost_weight: f64,
+    /// Reward for each healthy step (default 1.0).
+    pub healthy_reward: f64,
+    /// The body whose x velocity is rewarded, by id or name (default 1, the torso).
+    pub main_body: BodyRef,
+    /// End the episode when unhealthy (default true).
+    pub terminate_when_unhealthy: bool,
+    /// Closed range of the height `qpos[2]` when healthy (default `(0.2, 1.0)`).
+    pub healthy_z_range: (f64, f64),
+    /// The contact forces are clipped to this range (default `(-1.0, 1.0)`).
+    pub contact_force_range: (f64, f64),
+    /// Scale of the reset noise (default 0.1).
+    pub reset_noise_scale: f64,
+    /// Leave the x and y positions out of the observation (default true).
+    pub exclude_current_positions_from_observation: bool,
+    /// Put the clipped contact forces in the observation (default true).
+    pub include_cfrc_ext_in_observation: bool,
+    /// The time limit (gymnasium's registration: 1000).
+    pub max_episode_steps: u64,
+}
+
+impl Default for AntSpec {
+    fn default() -> Self {
+        Self {
+            xml_file: "ant.xml".into(),
+            frame_skip: 5,
+            forward_reward_weight: 1.0,
+            ctrl_cost_weight: 0.5,
+            contact_cost_weight: 5e-4,
+            healthy_reward: 1.0,
+            main_body: BodyRef::Id(1),
+            terminate_when_unhealthy: true,
+            healthy_z_range: (0.2, 1.0),
+            contact_force_range: (-1.0, 1.0),
+            reset_noise_scale: 0.1,
+            exclude_current_positions_from_observation: true,
+            include_cfrc_ext_in_observation: true,
+            max_episode_steps: 1000,
+        }
+    }
+}
+
+#[typetag::serde(name = "ant")]
+impl EnvSpec for AntSpec {
+    fn build(&self) -> Result<Box<dyn Env>> {
+        MujocoEnv::boxed_with_limit(Ant::new(self.clone())?, self.max_episode_steps)
+    }
+
+    fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
+        let mut eq = GymnasiumEquivalent::from_spec("Ant-v5", self)?;
+        let default = Self::default();
+        range_kwarg(
+            &mut eq,
+            "healthy_z_range",
+            self.healthy_z_range,
+            default.healthy_z_range,
+        )?;
+        range_kwarg(
+            &mut eq,
+            "contact_force_range",
+            self.contact_force_range,
+            default.contact_force_range,
+        )?;
+        Ok(Some(eq))
+    }
+}
+
+deer_core::register_plugin!(
+    Env,
+    "ant",
+    "gymnasium Ant-v5 natively (MuJoCo): obs 105, action 8 in [-1, 1], 1000 steps"
+);
+
+/// The Ant-v5 task.
+#[derive(Debug)]
+pub struct Ant {
+    sim: MujocoSim,
+    spec: AntSpec,
+    main_body: usize,
+}
+
+impl Ant {
+    /// Loads the model of `spec` and finds its main body.
+    pub fn new(spec: AntSpec) -> Result<Self> {
+        let sim = MujocoSim::load("ant", &spec.xml_file, spec.frame_skip)?;
+        if sim.qpos().len() < 3 {
+            return Err(Error::env(
+                "ant",
+                format!(
+                    "the model has {} generalized positions; x, y and the height need 3",
+                    sim.qpos().len()
+                ),
+            ));
+        }
+        let main_body = match &spec.main_body {
+            BodyRef::Id(id) if *id < sim.nbody() => *id,
+            BodyRef::Id(id) => {
+                return Err(Error::spec(format!(
+                    "ant: main_body = {id}, but the model has {} bodies",
+                    sim.nbody()
+                )));
+            }
+            BodyRef::Name(name) => sim.body_id(name)?,
+        };
+        Ok(Self {
+            sim,
+            spec,
+            main_body,
+        })
+    }
+
+    fn skipped(&self) -> usize {
+        2 * usize::from(self.spec.exclude_current_positions_from_observation)
+    }
+
+    /// gymnasium's `contact_forces`: `np.clip(cfrc_ext, low, high)` of every body, flattened.
+    fn contact_forces(&self) -> Vec<f64> {
+        let (lo, hi) = self.spec.contact_force_range;
+        self.sim
+            .cfrc_ext()
+            .iter()
+            .flatten()
+            .map(|&f| clip(f, lo, hi))
+            .collect()
+    }
+
+    /// `_get_obs` from the clipped contact forces of [`Ant::contact_forces`].
+    fn observation_with(&self, contact_forces: &[f64]) -> Vec<f64> {
+        let mut obs = self.sim.qpos()[self.skipped()..].to_vec();
+        obs.extend_from_slice(self.sim.qvel());
+        if self.spec.include_cfrc_ext_in_observation {
+            // `contact_forces[1:]`: the world body's row is left out.
+            obs.extend_from_slice(contact_forces.get(6..).unwrap_or(&[]));
+        }
+        obs
+    }
+
+    /// gymnasium's `is_healthy`: `np.isfinite(state).all() and min_z <= state[2] <= max_z`.
+    fn is_healthy(&self) -> bool {
+        let (min_z, max_z) = self.spec.healthy_z_range;
+        let finite = self
+            .sim
+            .qpos()
+            .iter()
+            .chain(self.sim.qvel())
+            .all(|v| v.is_finite());
+        let z = self.sim.qpos()[2];
+        finite && min_z <= z && z <= max_z
+    }
+}
+
+impl MujocoTask for Ant {
+    fn sim(&self) -> &MujocoSim {
+        &self.sim
+    }
+
+    fn sim_mut(&mut self) -> &mut MujocoSim {
+        &mut self.sim
+    }
+
+    fn observation_dim(&self) -> usize {
+        let contact = if self.spec.include_cfrc_ext_in_observation {
+            6 * self.sim.nbody().saturating_sub(1)
+        } else {
+            0
+        };
+        self.sim.qpos().len() + self.sim.qvel().len() - self.skipped() + contact
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        self.observation_with(&self.contact_forces())
+    }
+
+    fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
+        let s = self.spec.reset_noise_scale;
+        let qpos = MujocoSim::uniform_noise(rng, self.sim.init_qpos(), s);
+        let qvel = MujocoSim::normal_noise(rng, self.sim.init_qvel(), s);
+        self.sim.set_state(&qpos, &qvel)
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        let x_before = self.sim.body_xpos(self.main_body)[0];
+        self.sim.do_simulation(action)?;
+        let x_velocity = (self.sim.body_xpos(self.main_body)[0] - x_before) / self.sim.dt();
+        let contact_forces = self.contact_forces();
+        let obs = self.observation_with(&contact_forces);
+        let healthy = self.is_healthy();
+        let forward_reward = x_velocity * self.spec.forward_reward_weight;
+        // `is_healthy * healthy_reward`: a bool times a float, 1.0 or 0.0 times the weight.
+        let healthy_reward = f64::from(u8::from(healthy)) * self.spec.healthy_reward;
+        let rewards = forward_reward + healthy_reward;
+        let ctrl_cost = control_cost(self.spec.ctrl_cost_weight, action);
+        // float64: the forces are float64 (`np.sum` of the whole 2-D array, in its order).
+        let contact_cost = self.spec.contact_cost_weight * numpy_sum_of_squares(&contact_forces);
+        // A float32 plus a float64 is float64.
+        let costs = f64::from(ctrl_cost) + contact_cost;
+        Ok(Step {
+            obs,
+            reward: rewards - costs,
+            terminated: !healthy && self.spec.terminate_when_unhealthy,
+            truncated: false,
+        })
+    }
+}

@@ -1,0 +1,252 @@
+//! `hopper`: gymnasium's Hopper-v5, natively. Also the step, observation and reset shared
+//! with [`super::walker2d`] (gymnasium's two planar walkers differ only in `is_healthy`).
+
+use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::common::{clip, range_kwarg};
+use super::env::{MujocoEnv, MujocoTask};
+use super::half_cheetah::control_cost;
+use super::sim::MujocoSim;
+
+/// gymnasium's Hopper-v5 with its constructor arguments (defaults as gymnasium's).
+///
+/// Reward `forward_reward_weight * ẋ + healthy_reward * is_healthy - ctrl_cost_weight * Σ a²`
+/// (the control cost in float32, as NumPy computes it for a float32 action); terminates when
+/// unhealthy (if `terminate_when_unhealthy`): healthy is every value of `qpos[2..]` and `qvel`
+/// strictly inside `healthy_state_range`, the height `qpos[1]` strictly inside
+/// `healthy_z_range` and the angle `qpos[2]` strictly inside `healthy_angle_range`.
+/// Observation `qpos[1..]` (all of `qpos` without `exclude_current_positions_from_observation`)
+/// then `qvel` clipped to `[-10, 10]`: 11 values; reset noise `U[-s, s)` on `qpos` and `qvel`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HopperSpec {
+    /// The MuJoCo model: a gymnasium asset name or a path (default `hopper.xml`).
+    pub xml_file: String,
+    /// Physics steps per env step (default 4).
+    pub frame_skip: u32,
+    /// Weight of the forward velocity (default 1.0).
+    pub forward_reward_weight: f64,
+    /// Weight of the control cost (default 0.001).
+    pub ctrl_cost_weight: f64,
+    /// Reward for each healthy step (default 1.0).
+    pub healthy_reward: f64,
+    /// End the episode when unhealthy (default true).
+    pub terminate_when_unhealthy: bool,
+    /// Open range of `qpos[2..]` and `qvel` when healthy (default `(-100.0, 100.0)`).
+    pub healthy_state_range: (f64, f64),
+    /// Open range of the height `qpos[1]` when healthy (default `(0.7, inf)`; gymnasium only
+    /// takes an infinite bound as its default, JSON having no infinity).
+    pub healthy_z_range: (f64, f64),
+    /// Open range of the angle `qpos[2]` when healthy (default `(-0.2, 0.2)`).
+    pub healthy_angle_range: (f64, f64),
+    /// Scale of the reset noise (default 0.005).
+    pub reset_noise_scale: f64,
+    /// Leave the x position out of the observation (default true).
+    pub exclude_current_positions_from_observation: bool,
+    /// The time limit (gymnasium's registration: 1000).
+    pub max_episode_steps: u64,
+}
+
+impl Default for HopperSpec {
+    fn default() -> Self {
+        Self {
+            xml_file: "hopper.xml".into(),
+            frame_skip: 4,
+            forward_reward_weight: 1.0,
+            ctrl_cost_weight: 0.001,
+            healthy_reward: 1.0,
+            terminate_when_unhealthy: true,
+            healthy_state_range: (-100.0, 100.0),
+            healthy_z_range: (0.7, f64::INFINITY),
+            healthy_angle_range: (-0.2, 0.2),
+            reset_noise_scale: 0.005,
+            exclude_current_positions_from_observation: true,
+            max_episode_steps: 1000,
+        }
+    }
+}
+
+#[typetag::serde(name = "hopper")]
+impl EnvSpec for HopperSpec {
+    fn build(&self) -> Result<Box<dyn Env>> {
+        MujocoEnv::boxed_with_limit(Hopper::new(self.clone())?, self.max_episode_steps)
+    }
+
+    fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
+        let mut eq = GymnasiumEquivalent::from_spec("Hopper-v5", self)?;
+        let default = Self::default();
+        for (name, range, default) in [
+            (
+                "healthy_state_range",
+                self.healthy_state_range,
+                default.healthy_state_range,
+            ),
+            (
+                "healthy_z_range",
+                self.healthy_z_range,
+                default.healthy_z_range,
+            ),
+            (
+                "healthy_angle_range",
+                self.healthy_angle_range,
+                default.healthy_angle_range,
+            ),
+        ] {
+            range_kwarg(&mut eq, name, range, default)?;
+        }
+        Ok(Some(eq))
+    }
+}
+
+deer_core::register_plugin!(
+    Env,
+    "hopper",
+    "gymnasium Hopper-v5 natively (MuJoCo): obs 11, action 3 in [-1, 1], 1000 steps"
+);
+
+/// The Hopper-v5 task.
+#[derive(Debug)]
+pub struct Hopper {
+    sim: MujocoSim,
+    spec: HopperSpec,
+}
+
+impl Hopper {
+    /// Loads the model of `spec`.
+    pub fn new(spec: HopperSpec) -> Result<Self> {
+        let sim = MujocoSim::load("hopper", &spec.xml_file, spec.frame_skip)?;
+        check_planar_model("hopper", &sim)?;
+        Ok(Self { sim, spec })
+    }
+
+    /// gymnasium's `is_healthy`.
+    fn is_healthy(&self) -> bool {
+        let qpos = self.sim.qpos();
+        let (z, angle) = (qpos[1], qpos[2]);
+        let (min_state, max_state) = self.spec.healthy_state_range;
+        let (min_z, max_z) = self.spec.healthy_z_range;
+        let (min_angle, max_angle) = self.spec.healthy_angle_range;
+        let healthy_state = qpos[2..]
+            .iter()
+            .chain(self.sim.qvel())
+            .all(|&s| min_state < s && s < max_state);
+        let healthy_z = min_z < z && z < max_z;
+        let healthy_angle = min_angle < angle && angle < max_angle;
+        healthy_state && healthy_z && healthy_angle
+    }
+}
+
+impl MujocoTask for Hopper {
+    fn sim(&self) -> &MujocoSim {
+        &self.sim
+    }
+
+    fn sim_mut(&mut self) -> &mut MujocoSim {
+        &mut self.sim
+    }
+
+    fn observation_dim(&self) -> usize {
+        planar_observation_dim(
+            &self.sim,
+            self.spec.exclude_current_positions_from_observation,
+        )
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        planar_observation(
+            &self.sim,
+            self.spec.exclude_current_positions_from_observation,
+        )
+    }
+
+    fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
+        planar_reset(&mut self.sim, rng, self.spec.reset_noise_scale)
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        let rewards = PlanarRewards {
+            forward_reward_weight: self.spec.forward_reward_weight,
+            ctrl_cost_weight: self.spec.ctrl_cost_weight,
+            healthy_reward: self.spec.healthy_reward,
+            terminate_when_unhealthy: self.spec.terminate_when_unhealthy,
+        };
+        planar_step(self, rewards, action, Self::is_healthy)
+    }
+}
+
+/// The reward and termination arguments of gymnasium's planar walkers (Hopper, Walker2d).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PlanarRewards {
+    /// Weight of the forward velocity.
+    pub forward_reward_weight: f64,
+    /// Weight of the control cost.
+    pub ctrl_cost_weight: f64,
+    /// Reward for each healthy step.
+    pub healthy_reward: f64,
+    /// End the episode when unhealthy.
+    pub terminate_when_unhealthy: bool,
+}
+
+/// The planar walkers read `qpos[0]` (x), `qpos[1]` (z) and `qpos[2]` (angle): a model with
+/// fewer positions is an error here (gymnasium fails on it in `is_healthy`).
+pub(crate) fn check_planar_model(env: &str, sim: &MujocoSim) -> Result<()> {
+    if sim.qpos().len() < 3 {
+        return Err(Error::env(
+            env,
+            format!(
+                "the model has {} generalized positions; x, z and the angle need 3",
+                sim.qpos().len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The observation's length: `nq + nv`, less the x position if excluded.
+pub(crate) fn planar_observation_dim(sim: &MujocoSim, exclude_x: bool) -> usize {
+    sim.qpos().len() + sim.qvel().len() - usize::from(exclude_x)
+}
+
+/// `qpos[1..]` (or all of `qpos`) then `np.clip(qvel, -10, 10)`.
+pub(crate) fn planar_observation(sim: &MujocoSim, exclude_x: bool) -> Vec<f64> {
+    let mut obs = sim.qpos()[usize::from(exclude_x)..].to_vec();
+    obs.extend(sim.qvel().iter().map(|&v| clip(v, -10.0, 10.0)));
+    obs
+}
+
+/// `U[-s, s)` noise on both `qpos` and `qvel`.
+pub(crate) fn planar_reset(sim: &mut MujocoSim, rng: &mut ChaCha8Rng, s: f64) -> Result<()> {
+    let qpos = MujocoSim::uniform_noise(rng, sim.init_qpos(), s);
+    let qvel = MujocoSim::uniform_noise(rng, sim.init_qvel(), s);
+    sim.set_state(&qpos, &qvel)
+}
+
+/// gymnasium's planar walker `step`: `forward_reward_weight * ẋ + healthy_reward *
+/// is_healthy` (in float64), less the float32 control cost (widened); terminated when
+/// unhealthy and `terminate_when_unhealthy`.
+pub(crate) fn planar_step<T: MujocoTask>(
+    task: &mut T,
+    rewards: PlanarRewards,
+    action: &[f32],
+    is_healthy: fn(&T) -> bool,
+) -> Result<Step> {
+    let sim = task.sim_mut();
+    let x_before = sim.qpos()[0];
+    sim.do_simulation(action)?;
+    let x_velocity = (sim.qpos()[0] - x_before) / sim.dt();
+    let obs = task.observation();
+    let healthy = is_healthy(task);
+    let forward_reward = rewards.forward_reward_weight * x_velocity;
+    // `is_healthy * healthy_reward`: a bool times a float, 1.0 or 0.0 times the weight.
+    let healthy_reward = f64::from(u8::from(healthy)) * rewards.healthy_reward;
+    let sum = forward_reward + healthy_reward;
+    let ctrl_cost = control_cost(rewards.ctrl_cost_weight, action);
+    Ok(Step {
+        obs,
+        reward: sum - f64::from(ctrl_cost),
+        terminated: !healthy && rewards.terminate_when_unhealthy,
+        truncated: false,
+    })
+}

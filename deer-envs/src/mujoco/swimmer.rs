@@ -1,0 +1,134 @@
+//! `swimmer`: gymnasium's Swimmer-v5, natively.
+
+use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::env::{MujocoEnv, MujocoTask};
+use super::half_cheetah::control_cost;
+use super::sim::MujocoSim;
+
+/// gymnasium's Swimmer-v5 with its constructor arguments (defaults as gymnasium's).
+///
+/// Reward `forward_reward_weight * ẋ - ctrl_cost_weight * Σ a²` (the control cost in float32,
+/// as NumPy computes it for a float32 action); never terminates; observation `qpos[2..]` (all
+/// of `qpos` without `exclude_current_positions_from_observation`) then `qvel`: 8 values;
+/// reset noise `U[-s, s)` on `qpos` and `qvel`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwimmerSpec {
+    /// The MuJoCo model: a gymnasium asset name or a path (default `swimmer.xml`).
+    pub xml_file: String,
+    /// Physics steps per env step (default 4).
+    pub frame_skip: u32,
+    /// Weight of the forward velocity (default 1.0).
+    pub forward_reward_weight: f64,
+    /// Weight of the control cost (default 1e-4).
+    pub ctrl_cost_weight: f64,
+    /// Scale of the reset noise (default 0.1).
+    pub reset_noise_scale: f64,
+    /// Leave the x and y positions out of the observation (default true).
+    pub exclude_current_positions_from_observation: bool,
+    /// The time limit (gymnasium's registration: 1000).
+    pub max_episode_steps: u64,
+}
+
+impl Default for SwimmerSpec {
+    fn default() -> Self {
+        Self {
+            xml_file: "swimmer.xml".into(),
+            frame_skip: 4,
+            forward_reward_weight: 1.0,
+            ctrl_cost_weight: 1e-4,
+            reset_noise_scale: 0.1,
+            exclude_current_positions_from_observation: true,
+            max_episode_steps: 1000,
+        }
+    }
+}
+
+#[typetag::serde(name = "swimmer")]
+impl EnvSpec for SwimmerSpec {
+    fn build(&self) -> Result<Box<dyn Env>> {
+        MujocoEnv::boxed_with_limit(Swimmer::new(self.clone())?, self.max_episode_steps)
+    }
+
+    fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
+        GymnasiumEquivalent::from_spec("Swimmer-v5", self).map(Some)
+    }
+}
+
+deer_core::register_plugin!(
+    Env,
+    "swimmer",
+    "gymnasium Swimmer-v5 natively (MuJoCo): obs 8, action 2 in [-1, 1], 1000 steps"
+);
+
+/// The Swimmer-v5 task.
+#[derive(Debug)]
+pub struct Swimmer {
+    sim: MujocoSim,
+    spec: SwimmerSpec,
+}
+
+impl Swimmer {
+    /// Loads the model of `spec`.
+    pub fn new(spec: SwimmerSpec) -> Result<Self> {
+        let sim = MujocoSim::load("swimmer", &spec.xml_file, spec.frame_skip)?;
+        if sim.qpos().len() < 2 {
+            return Err(Error::env(
+                "swimmer",
+                format!(
+                    "the model has {} generalized positions; x and y need 2",
+                    sim.qpos().len()
+                ),
+            ));
+        }
+        Ok(Self { sim, spec })
+    }
+
+    fn skipped(&self) -> usize {
+        2 * usize::from(self.spec.exclude_current_positions_from_observation)
+    }
+}
+
+impl MujocoTask for Swimmer {
+    fn sim(&self) -> &MujocoSim {
+        &self.sim
+    }
+
+    fn sim_mut(&mut self) -> &mut MujocoSim {
+        &mut self.sim
+    }
+
+    fn observation_dim(&self) -> usize {
+        self.sim.qpos().len() + self.sim.qvel().len() - self.skipped()
+    }
+
+    fn observation(&self) -> Vec<f64> {
+        let mut obs = self.sim.qpos()[self.skipped()..].to_vec();
+        obs.extend_from_slice(self.sim.qvel());
+        obs
+    }
+
+    fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
+        let s = self.spec.reset_noise_scale;
+        let qpos = MujocoSim::uniform_noise(rng, self.sim.init_qpos(), s);
+        let qvel = MujocoSim::uniform_noise(rng, self.sim.init_qvel(), s);
+        self.sim.set_state(&qpos, &qvel)
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        let x_before = self.sim.qpos()[0];
+        self.sim.do_simulation(action)?;
+        let x_velocity = (self.sim.qpos()[0] - x_before) / self.sim.dt();
+        let forward_reward = self.spec.forward_reward_weight * x_velocity;
+        let ctrl_cost = control_cost(self.spec.ctrl_cost_weight, action);
+        Ok(Step {
+            obs: self.observation(),
+            reward: forward_reward - f64::from(ctrl_cost),
+            terminated: false,
+            truncated: false,
+        })
+    }
+}

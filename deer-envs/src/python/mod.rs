@@ -1,0 +1,9 @@
+//! Python through pyo3: the embedded interpreter ([`runtime`]), the `gymnasium` env plugin
+//! ([`gymnasium`]) and the comparison of native ports with their originals ([`verify`]).
+
+pub mod gymnasium;
+pub mod runtime;
+pub mod verify;
+
+pub use gymnasium::{GymnasiumEnv, GymnasiumSpec};
+pub use verify::{Differences, EnvPair, verify};

@@ -1,0 +1,119 @@
+//! The embedded Python interpreter: pointed at the project venv, errors turned into deer's.
+
+use std::sync::Once;
+
+use deer_core::Error;
+use pyo3::prelude::*;
+use pyo3::sync::OnceExt;
+use pyo3::types::{PyDict, PyList};
+
+/// The venv's `site-packages` baked in at build time (`scripts/setup-python`); the
+/// environment variable `DEER_SITE_PACKAGES` overrides it at run time.
+fn site_packages() -> String {
+    std::env::var("DEER_SITE_PACKAGES").unwrap_or_else(|_| env!("DEER_SITE_PACKAGES").to_string())
+}
+
+/// Runs `f` holding the GIL, after pointing `sys.path` at the venv (once per process).
+///
+/// The embedded interpreter ignores `VIRTUAL_ENV`, and appending the venv (as
+/// `site.addsitedir` does) lets the base interpreter's older packages shadow it, so the
+/// venv's `site-packages` (with its `.pth` entries) goes to the front. The working folder is
+/// added too, as `python -m` would, so a spec's `module` can be a file next to it.
+pub fn with_python<R>(f: impl for<'py> FnOnce(Python<'py>) -> R) -> R {
+    static PATHS: Once = Once::new();
+    Python::attach(|py| {
+        // Waiting on a plain `Once` while attached would deadlock with the thread running
+        // the set-up once it lets go of the GIL: this one detaches while it waits.
+        PATHS.call_once_py_attached(py, || {
+            #[cfg(feature = "mujoco")]
+            crate::mujoco::sim::route_mujoco_log();
+            // A failure here shows up at the first import, with Python's own message.
+            let _ = prepend_sys_path(py, &site_packages());
+        });
+        f(py)
+    })
+}
+
+fn prepend_sys_path(py: Python<'_>, site_packages: &str) -> PyResult<()> {
+    let sys = py.import("sys")?;
+    let path = sys.getattr("path")?.cast_into::<PyList>()?;
+    let before: Vec<String> = path.extract()?;
+    py.import("site")?
+        .call_method1("addsitedir", (site_packages,))?;
+    let after: Vec<String> = path.extract()?;
+    let added: Vec<String> = after.into_iter().filter(|p| !before.contains(p)).collect();
+    let mut front = added;
+    front.push(".".to_string());
+    let rest: Vec<String> = before.into_iter().filter(|p| !front.contains(p)).collect();
+    front.extend(rest);
+    sys.setattr("path", PyList::new(py, front)?)?;
+    Ok(())
+}
+
+/// A Python exception as a deer error of env `env`: `context`, the exception's type and
+/// message, and its traceback.
+pub fn py_error(py: Python<'_>, env: &str, context: &str, err: PyErr) -> Error {
+    let kind = err
+        .get_type(py)
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "Exception".into());
+    let traceback = err
+        .traceback(py)
+        .and_then(|tb| tb.format().ok())
+        .unwrap_or_default();
+    let message = err.value(py).to_string();
+    let mut text = format!("{context}: Python raised {kind}: {message}");
+    if !traceback.is_empty() {
+        text.push('\n');
+        text.push_str(traceback.trim_end());
+    }
+    Error::env(env, text)
+}
+
+/// A JSON value as the equivalent Python object (`null` → `None`, arrays → lists,
+/// objects → dicts).
+pub fn json_to_py<'py>(py: Python<'py>, value: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+    use serde_json::Value;
+    Ok(match value {
+        Value::Null => py.None().into_bound(py),
+        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        Value::Number(n) => {
+            if let Some(i) = n.as_i64() {
+                i.into_pyobject(py)?.into_any()
+            } else if let Some(u) = n.as_u64() {
+                u.into_pyobject(py)?.into_any()
+            } else {
+                n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any()
+            }
+        }
+        Value::String(s) => s.into_pyobject(py)?.into_any(),
+        Value::Array(items) => {
+            let list = PyList::empty(py);
+            for item in items {
+                list.append(json_to_py(py, item)?)?;
+            }
+            list.into_any()
+        }
+        Value::Object(map) => json_map_to_py(py, map)?.into_any(),
+    })
+}
+
+/// A JSON object as a Python dict.
+pub fn json_map_to_py<'py>(
+    py: Python<'py>,
+    map: &serde_json::Map<String, serde_json::Value>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    for (k, v) in map {
+        dict.set_item(k, json_to_py(py, v)?)?;
+    }
+    Ok(dict)
+}
+
+/// Loads deer's helper functions (`helpers.py`) as a module.
+pub fn helpers(py: Python<'_>) -> PyResult<Bound<'_, PyModule>> {
+    let code = std::ffi::CString::new(include_str!("helpers.py"))
+        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
+    PyModule::from_code(py, &code, c"deer/helpers.py", c"deer_helpers")
+}
