@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Parser, Subcommand};
 
+use crate::env_tools;
 use crate::registry::{self, PluginKind};
 use crate::run_dir::RunStatus;
 use crate::trace;
@@ -58,11 +59,55 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Environment tools: check a native port against gymnasium.
+    Env {
+        #[command(subcommand)]
+        command: EnvCommand,
+    },
+    /// Benchmarks, each run side by side with its reference.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum EnvCommand {
+    /// Step a native env and its gymnasium original from shared states with the same
+    /// random actions, and print the largest differences (0 means bit-identical).
+    Verify {
+        /// The native env plugin, e.g. `half_cheetah` (default arguments).
+        name: String,
+        /// Steps to compare (a new episode, from gymnasium's reset state, whenever one ends).
+        #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
+        steps: u64,
+        /// Seed of the actions and of gymnasium's resets.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Env steps/s on HalfCheetah and Hopper: native, gymnasium through pyo3, and gymnasium
+    /// in a plain Python loop (scripts/bench_env.py), medians of `--repeats` runs.
+    Env {
+        /// Steps per measurement.
+        #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
+        steps: u64,
+        /// Measurements per engine (the median is reported).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
+        repeats: u64,
+        /// Seed of the actions.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 /// Runs the command line and returns its exit code: 0 on success, 2 for usage errors
 /// (bad arguments, bad specs), 1 for failures while running.
 pub fn main() -> ExitCode {
+    crate::logger::init();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => e.exit(),
@@ -88,6 +133,17 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
         Command::DelayTrace { spec, steps, seed } => {
             delay_trace(&spec, steps, seed).map(|()| ExitCode::SUCCESS)
         }
+        Command::Env {
+            command: EnvCommand::Verify { name, steps, seed },
+        } => env_tools::verify(&name, steps, seed),
+        Command::Bench {
+            command:
+                BenchCommand::Env {
+                    steps,
+                    repeats,
+                    seed,
+                },
+        } => env_tools::bench_env(steps, repeats, seed).map(|()| ExitCode::SUCCESS),
     }
 }
 
@@ -182,7 +238,7 @@ fn to_stderr(line: &str) {
 }
 
 /// Writes lines to stdout; a closed pipe (`deer list | head`) ends the output quietly.
-fn print_lines(lines: impl IntoIterator<Item = String>) -> crate::Result<()> {
+pub(crate) fn print_lines(lines: impl IntoIterator<Item = String>) -> crate::Result<()> {
     let mut out = std::io::stdout().lock();
     for line in lines {
         if !write_line(&mut out, &line)? {

@@ -6,6 +6,8 @@
 //! line in [`cli`], which a plugin crate can reuse as its own binary.
 
 pub mod cli;
+mod env_tools;
+mod logger;
 
 pub use deer_algos as algos;
 pub use deer_core::*;

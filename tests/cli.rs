@@ -28,7 +28,10 @@ fn list_prints_every_builtin_plugin_by_kind() {
     assert!(out.status.success(), "{}", stderr(&out));
     let text = stdout(&out);
     for (kind, names) in [
-        ("env:", &["index", "pendulum"][..]),
+        (
+            "env:",
+            &["half_cheetah", "gymnasium", "index", "pendulum"][..],
+        ),
         ("delay:", &["constant", "random_dropping"]),
         ("encoder:", &["augmented", "identity"]),
         ("agent:", &["random"]),
@@ -62,7 +65,7 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     assert_eq!(
         stderr(&out).trim(),
         "error: bad.toml:2: in [env]: unknown env `pendulm`; did you mean `pendulum`? \
-         known: index, pendulum"
+         known: ant, gymnasium, half_cheetah, hopper, index, pendulum, reacher, swimmer, walker2d"
     );
     std::fs::write(
         &bad,

@@ -8,7 +8,20 @@ use deer::registry::{self, PluginKind};
 #[test]
 fn every_builtin_plugin_is_registered() {
     let expected = [
-        (PluginKind::Env, vec!["index", "pendulum"]),
+        (
+            PluginKind::Env,
+            vec![
+                "ant",
+                "gymnasium",
+                "half_cheetah",
+                "hopper",
+                "index",
+                "pendulum",
+                "reacher",
+                "swimmer",
+                "walker2d",
+            ],
+        ),
         (PluginKind::Delay, vec!["constant", "random_dropping"]),
         (PluginKind::Encoder, vec!["augmented", "identity"]),
         (PluginKind::Agent, vec!["random"]),

@@ -74,7 +74,8 @@ pub struct HalfCheetah {
 impl HalfCheetah {
     /// Loads the model of `spec`.
     pub fn new(spec: HalfCheetahSpec) -> Result<Self> {
-        let sim = MujocoSim::load("half_cheetah", &spec.xml_file, spec.frame_skip)?;
+        let sim = MujocoSim::load("half_cheetah", &spec.xml_file, spec.frame_skip)?
+            .without_post_constraint();
         Ok(Self { sim, spec })
     }
 

@@ -116,7 +116,8 @@ pub struct Hopper {
 impl Hopper {
     /// Loads the model of `spec`.
     pub fn new(spec: HopperSpec) -> Result<Self> {
-        let sim = MujocoSim::load("hopper", &spec.xml_file, spec.frame_skip)?;
+        let sim =
+            MujocoSim::load("hopper", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
         check_planar_model("hopper", &sim)?;
         Ok(Self { sim, spec })
     }

@@ -73,7 +73,8 @@ pub struct Reacher {
 impl Reacher {
     /// Loads the model of `spec` and finds its `fingertip` and `target` bodies.
     pub fn new(spec: ReacherSpec) -> Result<Self> {
-        let sim = MujocoSim::load("reacher", &spec.xml_file, spec.frame_skip)?;
+        let sim =
+            MujocoSim::load("reacher", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
         let (nq, nv) = (sim.qpos().len(), sim.qvel().len());
         if nq < 2 || nv < 2 {
             return Err(Error::env(

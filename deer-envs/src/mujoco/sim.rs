@@ -58,6 +58,7 @@ pub struct MujocoSim {
     init_qvel: Vec<f64>,
     action_space: BoxSpace,
     ctrl: Vec<f64>,
+    post_constraint: bool,
 }
 
 impl std::fmt::Debug for MujocoSim {
@@ -110,7 +111,17 @@ impl MujocoSim {
             frame_skip,
             action_space,
             ctrl: vec![0.0; nu],
+            post_constraint: true,
         })
+    }
+
+    /// Skips `mj_rnePostConstraint` after each step, for a task whose observation and
+    /// reward never read what it computes (`cacc`, `cfrc_int`, `cfrc_ext`): the state, the
+    /// observations and the rewards stay bit-identical to gymnasium's, and a step is a few
+    /// percent cheaper. Those three arrays of [`MujocoSim::data`] are then not current.
+    pub fn without_post_constraint(mut self) -> Self {
+        self.post_constraint = false;
+        self
     }
 
     /// The duration of one env step: `timestep * frame_skip` (gymnasium's `dt`).
@@ -221,7 +232,8 @@ impl MujocoSim {
     }
 
     /// gymnasium's `do_simulation`: sets the controls to `action` (float32 widened), runs
-    /// `frame_skip` `mj_step`s, then `mj_rnePostConstraint` (so `cfrc_ext` is current).
+    /// `frame_skip` `mj_step`s, then `mj_rnePostConstraint` (so `cfrc_ext` is current),
+    /// unless [`MujocoSim::without_post_constraint`] said it is not needed.
     pub fn do_simulation(&mut self, action: &[f32]) -> Result<()> {
         self.action_space.check_len(action, "action")?;
         for (c, &a) in self.ctrl.iter_mut().zip(action) {
@@ -231,7 +243,9 @@ impl MujocoSim {
         for _ in 0..self.frame_skip {
             self.data.step();
         }
-        self.data.rne_post_constraint();
+        if self.post_constraint {
+            self.data.rne_post_constraint();
+        }
         Ok(())
     }
 

@@ -74,7 +74,8 @@ pub struct Swimmer {
 impl Swimmer {
     /// Loads the model of `spec`.
     pub fn new(spec: SwimmerSpec) -> Result<Self> {
-        let sim = MujocoSim::load("swimmer", &spec.xml_file, spec.frame_skip)?;
+        let sim =
+            MujocoSim::load("swimmer", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
         if sim.qpos().len() < 2 {
             return Err(Error::env(
                 "swimmer",

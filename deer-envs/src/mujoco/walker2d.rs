@@ -107,7 +107,8 @@ pub struct Walker2d {
 impl Walker2d {
     /// Loads the model of `spec`.
     pub fn new(spec: Walker2dSpec) -> Result<Self> {
-        let sim = MujocoSim::load("walker2d", &spec.xml_file, spec.frame_skip)?;
+        let sim =
+            MujocoSim::load("walker2d", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
         check_planar_model("walker2d", &sim)?;
         Ok(Self { sim, spec })
     }

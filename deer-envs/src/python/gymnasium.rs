@@ -56,7 +56,8 @@ pub struct GymnasiumEnv {
     step_method: Py<PyAny>,
     reset_method: Py<PyAny>,
     helpers: Py<PyModule>,
-    action_dtype: Py<PyAny>,
+    /// The action space's dtype, or `None` when it is float32 (sent as made, no copy).
+    action_dtype: Option<Py<PyAny>>,
     observation_space: BoxSpace,
     action_space: BoxSpace,
 }
@@ -114,7 +115,11 @@ impl GymnasiumEnv {
                 reset_method: method("reset")?.unbind(),
                 env: env.clone().unbind(),
                 helpers: helpers.unbind(),
-                action_dtype: action_dtype.unbind(),
+                action_dtype: if is_float32(&action_dtype).map_err(|e| fail("action_space", e))? {
+                    None
+                } else {
+                    Some(action_dtype.unbind())
+                },
                 observation_space,
                 action_space,
                 id: id.clone(),
@@ -158,6 +163,11 @@ impl GymnasiumEnv {
     }
 }
 
+/// Whether a NumPy dtype is float32.
+fn is_float32(dtype: &Bound<'_, PyAny>) -> PyResult<bool> {
+    Ok(dtype.getattr("name")?.extract::<String>()? == "float32")
+}
+
 impl Env for GymnasiumEnv {
     fn observation_space(&self) -> &BoxSpace {
         &self.observation_space
@@ -192,10 +202,12 @@ impl Env for GymnasiumEnv {
         self.action_space
             .check_len(action, &format!("{} action", self.id))?;
         with_python(|py| {
-            let array = PyArray1::from_slice(py, action);
-            let array = array
-                .call_method1("astype", (self.action_dtype.bind(py),))
-                .map_err(|e| self.fail(py, "step", e))?;
+            let mut array = PyArray1::from_slice(py, action).into_any();
+            if let Some(dtype) = &self.action_dtype {
+                array = array
+                    .call_method1("astype", (dtype.bind(py),))
+                    .map_err(|e| self.fail(py, "step", e))?;
+            }
             let result = self
                 .step_method
                 .bind(py)

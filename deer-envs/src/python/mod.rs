@@ -1,6 +1,8 @@
 //! Python through pyo3: the embedded interpreter ([`runtime`]), the `gymnasium` env plugin
-//! ([`gymnasium`]) and the comparison of native ports with their originals ([`verify`]).
+//! ([`gymnasium`]), the comparison of native ports with their originals ([`verify`]) and
+//! the env throughput benchmark ([`bench`]).
 
+pub mod bench;
 pub mod gymnasium;
 pub mod runtime;
 pub mod verify;

@@ -35,6 +35,7 @@ pub fn with_python<R>(f: impl for<'py> FnOnce(Python<'py>) -> R) -> R {
 }
 
 fn prepend_sys_path(py: Python<'_>, site_packages: &str) -> PyResult<()> {
+    single_threaded_blas(py)?;
     let sys = py.import("sys")?;
     let path = sys.getattr("path")?.cast_into::<PyList>()?;
     let before: Vec<String> = path.extract()?;
@@ -47,6 +48,21 @@ fn prepend_sys_path(py: Python<'_>, site_packages: &str) -> PyResult<()> {
     let rest: Vec<String> = before.into_iter().filter(|p| !front.contains(p)).collect();
     front.extend(rest);
     sys.setattr("path", PyList::new(py, front)?)?;
+    Ok(())
+}
+
+/// The BLAS thread-pool variables that [`single_threaded_blas`] sets.
+const BLAS_THREAD_VARS: [&str; 3] = ["OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"];
+
+/// Sets the BLAS pools of NumPy to one thread unless the user chose (before NumPy loads).
+///
+/// An env step makes tiny array operations; OpenBLAS's pool threads then spin between
+/// them and take a core from deer's own loop (seen in `perf` as `blas_thread_server`).
+fn single_threaded_blas(py: Python<'_>) -> PyResult<()> {
+    let environ = py.import("os")?.getattr("environ")?;
+    for var in BLAS_THREAD_VARS {
+        environ.call_method1("setdefault", (var, "1"))?;
+    }
     Ok(())
 }
 
