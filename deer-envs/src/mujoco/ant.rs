@@ -22,8 +22,8 @@ pub enum BodyRef {
 
 /// gymnasium's Ant-v5 with its constructor arguments (defaults as gymnasium's).
 ///
-/// Reward `forward_reward_weight * ẋ + healthy_reward * is_healthy - (ctrl_cost_weight * Σ a²
-/// + contact_cost_weight * Σ f²)`, where `ẋ` is the x velocity of `main_body`, the control
+/// Reward `forward_reward_weight * ẋ + healthy_reward * is_healthy -
+/// (ctrl_cost_weight * Σ a² + contact_cost_weight * Σ f²)`, where `ẋ` is the x velocity of `main_body`, the control
 /// cost is in float32 (as NumPy computes it for a float32 action) and `f` are the `cfrc_ext`
 /// of every body (the world too) clipped to `contact_force_range`; terminates when unhealthy
 /// (if `terminate_when_unhealthy`): healthy is `qpos` and `qvel` finite and the height `qpos[2]`

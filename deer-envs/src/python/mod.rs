@@ -1,6 +1,6 @@
 //! Python through pyo3: the embedded interpreter ([`runtime`]), the `gymnasium` env plugin
-//! ([`gymnasium`]), the comparison of native ports with their originals ([`verify`]) and
-//! the env throughput benchmark ([`bench`]).
+//! ([`gymnasium`]), the comparison of native ports with their originals ([`mod@verify`]) and
+//! the env throughput benchmark ([`mod@bench`]).
 
 pub mod bench;
 pub mod gymnasium;
