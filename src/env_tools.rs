@@ -73,14 +73,15 @@ pub fn verify(name: &str, _steps: u64, _seed: u64) -> Result<ExitCode> {
     ))
 }
 
-/// The envs `deer bench env` measures: (native plugin, gymnasium id).
-const BENCH_ENVS: [(&str, &str); 2] = [("half_cheetah", "HalfCheetah-v5"), ("hopper", "Hopper-v5")];
-
 /// Prints steps/s natively, through pyo3 and in plain Python, with the ratios.
 #[cfg(all(feature = "python", feature = "mujoco"))]
 pub fn bench_env(steps: u64, repeats: u64, seed: u64) -> Result<()> {
     use crate::envs::python::bench::{python_steps_per_second, random_actions, steps_per_second};
     use crate::envs::python::{GymnasiumEnv, GymnasiumSpec};
+
+    /// The envs measured: (native plugin, gymnasium id).
+    const BENCH_ENVS: [(&str, &str); 2] =
+        [("half_cheetah", "HalfCheetah-v5"), ("hopper", "Hopper-v5")];
 
     let steps = usize::try_from(steps).map_err(|e| Error::spec(e.to_string()))?;
     let median = |mut xs: Vec<f64>| {

@@ -86,7 +86,8 @@ fn native_env() -> Result<BTreeMap<String, String>, String> {
 fn project_root() -> Result<PathBuf, String> {
     println!("cargo::rerun-if-env-changed=DEER_ROOT");
     if let Some(root) = std::env::var_os("DEER_ROOT") {
-        return Ok(PathBuf::from(root));
+        let root = PathBuf::from(root);
+        return Ok(root.canonicalize().unwrap_or(root));
     }
     let manifest = std::env::var_os("CARGO_MANIFEST_DIR")
         .ok_or("CARGO_MANIFEST_DIR is not set: call this from a build script")?;
