@@ -8,8 +8,13 @@ use crate::{EnvSpec, Error, Result};
 /// The native env spec with default arguments for plugin `name` (suggesting a close name).
 fn default_env_spec(name: &str) -> Result<Box<dyn EnvSpec>> {
     registry::check_known(PluginKind::Env, name).map_err(Error::spec)?;
-    toml::from_str(&format!("type = {}", toml::Value::from(name)))
-        .map_err(|e| Error::spec(format!("env `{name}`: {e}")))
+    toml::from_str(&format!("type = {}", toml::Value::from(name))).map_err(|e| {
+        Error::spec(format!(
+            "env `{name}` needs arguments ({}); this command takes a native env with its \
+             defaults, such as `half_cheetah`",
+            e.message().trim()
+        ))
+    })
 }
 
 /// Prints the comparison of `name` with gymnasium; exits 1 when anything differs.

@@ -52,6 +52,22 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     for entry in std::fs::read_dir(root.join("configs")).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") && !path.ends_with("delay-example.toml") {
+            // Built without MuJoCo or Python, the configs that use them cannot build.
+            let text = std::fs::read_to_string(&path).unwrap();
+            let needs_features = [
+                "half_cheetah",
+                "hopper",
+                "walker2d",
+                "ant",
+                "swimmer",
+                "reacher",
+                "gymnasium",
+            ]
+            .iter()
+            .any(|env| text.contains(&format!("type = \"{env}\"")));
+            if needs_features && !cfg!(all(feature = "mujoco", feature = "python")) {
+                continue;
+            }
             let out = deer(&["check", path.to_str().unwrap()], root);
             assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
             assert!(stdout(&out).starts_with("ok: "), "{}", stdout(&out));
@@ -62,10 +78,21 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     std::fs::write(&bad, "[env]\ntype = \"pendulm\"\n").unwrap();
     let out = deer(&["check", "bad.toml"], dir.path());
     assert_eq!(out.status.code(), Some(2));
+    let known = if cfg!(all(feature = "mujoco", feature = "python")) {
+        "ant, gymnasium, half_cheetah, hopper, index, pendulum, reacher, swimmer, walker2d"
+    } else if cfg!(feature = "mujoco") {
+        "ant, half_cheetah, hopper, index, pendulum, reacher, swimmer, walker2d"
+    } else if cfg!(feature = "python") {
+        "gymnasium, index, pendulum"
+    } else {
+        "index, pendulum"
+    };
     assert_eq!(
         stderr(&out).trim(),
-        "error: bad.toml:2: in [env]: unknown env `pendulm`; did you mean `pendulum`? \
-         known: ant, gymnasium, half_cheetah, hopper, index, pendulum, reacher, swimmer, walker2d"
+        format!(
+            "error: bad.toml:2: in [env]: unknown env `pendulm`; did you mean `pendulum`? \
+             known: {known}"
+        )
     );
     std::fs::write(
         &bad,

@@ -5,23 +5,30 @@
 
 use deer::registry::{self, PluginKind};
 
+/// The built-in envs of this build: the MuJoCo ports and `gymnasium` come with features.
+fn builtin_envs() -> Vec<&'static str> {
+    let mut envs = vec!["index", "pendulum"];
+    if cfg!(feature = "mujoco") {
+        envs.extend([
+            "ant",
+            "half_cheetah",
+            "hopper",
+            "reacher",
+            "swimmer",
+            "walker2d",
+        ]);
+    }
+    if cfg!(feature = "python") {
+        envs.push("gymnasium");
+    }
+    envs.sort_unstable();
+    envs
+}
+
 #[test]
 fn every_builtin_plugin_is_registered() {
     let expected = [
-        (
-            PluginKind::Env,
-            vec![
-                "ant",
-                "gymnasium",
-                "half_cheetah",
-                "hopper",
-                "index",
-                "pendulum",
-                "reacher",
-                "swimmer",
-                "walker2d",
-            ],
-        ),
+        (PluginKind::Env, builtin_envs()),
         (PluginKind::Delay, vec!["constant", "random_dropping"]),
         (PluginKind::Encoder, vec!["augmented", "identity"]),
         (PluginKind::Agent, vec!["random"]),

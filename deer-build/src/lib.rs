@@ -61,7 +61,12 @@ fn native_env() -> Result<BTreeMap<String, String>, String> {
         "cargo::rerun-if-changed={}",
         root.join(".deer/native/build.env").display()
     );
-    println!("cargo::rerun-if-env-changed=DEER_PYTHON");
+    // A deleted venv (its stamp gone) sets it up again.
+    println!(
+        "cargo::rerun-if-changed={}",
+        root.join(".venv/.deer-requirements").display()
+    );
+    println!("cargo::rerun-if-env-changed=DEER_BASE_PYTHON");
     let output = Command::new(&script)
         .arg("--print-env")
         .output()

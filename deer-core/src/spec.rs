@@ -38,8 +38,9 @@ pub trait EnvSpec: Debug + Send + Sync {
 pub struct GymnasiumEquivalent {
     /// The registered id, e.g. `HalfCheetah-v5`.
     pub id: String,
-    /// Keyword arguments of `gymnasium.make`, as JSON values.
-    pub kwargs: serde_json::Map<String, serde_json::Value>,
+    /// Keyword arguments of `gymnasium.make`, as TOML values (which, unlike JSON, carry
+    /// `inf` and `nan`, e.g. Hopper's `healthy_z_range = [0.7, inf]`).
+    pub kwargs: toml::Table,
     /// The time limit (`gymnasium.make(..., max_episode_steps=...)`).
     pub max_episode_steps: u64,
 }
@@ -48,14 +49,15 @@ impl GymnasiumEquivalent {
     /// The equivalent of a port whose spec fields are gymnasium's constructor arguments,
     /// plus `max_episode_steps`: every field becomes a kwarg except that one.
     pub fn from_spec<S: serde::Serialize>(id: &str, spec: &S) -> Result<Self> {
-        let value = serde_json::to_value(spec)
+        let value = toml::Value::try_from(spec)
             .map_err(|e| crate::Error::spec(format!("{id}: cannot serialize the spec: {e}")))?;
-        let serde_json::Value::Object(mut kwargs) = value else {
+        let toml::Value::Table(mut kwargs) = value else {
             return Err(crate::Error::spec(format!("{id}: the spec is not a table")));
         };
         let max_episode_steps = kwargs
             .remove("max_episode_steps")
-            .and_then(|v| v.as_u64())
+            .and_then(|v| v.as_integer())
+            .and_then(|v| u64::try_from(v).ok())
             .ok_or_else(|| {
                 crate::Error::spec(format!("{id}: the spec has no max_episode_steps"))
             })?;

@@ -6,5 +6,6 @@
 //! pretraining and the shared NN blocks land here too.
 
 pub mod augmented;
+pub mod nn;
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};

@@ -4,9 +4,11 @@ use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::common::{clip, range_kwarg};
+use super::common::{
+    Noise, clip, control_cost, positions_velocities, positions_velocities_dim, require_positions,
+    reset_with_noise,
+};
 use super::env::{MujocoEnv, MujocoTask};
-use super::half_cheetah::control_cost;
 use super::sim::MujocoSim;
 use crate::numpy_sum::numpy_sum_of_squares;
 
@@ -92,21 +94,7 @@ impl EnvSpec for AntSpec {
     }
 
     fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
-        let mut eq = GymnasiumEquivalent::from_spec("Ant-v5", self)?;
-        let default = Self::default();
-        range_kwarg(
-            &mut eq,
-            "healthy_z_range",
-            self.healthy_z_range,
-            default.healthy_z_range,
-        )?;
-        range_kwarg(
-            &mut eq,
-            "contact_force_range",
-            self.contact_force_range,
-            default.contact_force_range,
-        )?;
-        Ok(Some(eq))
+        GymnasiumEquivalent::from_spec("Ant-v5", self).map(Some)
     }
 }
 
@@ -128,25 +116,8 @@ impl Ant {
     /// Loads the model of `spec` and finds its main body.
     pub fn new(spec: AntSpec) -> Result<Self> {
         let sim = MujocoSim::load("ant", &spec.xml_file, spec.frame_skip)?;
-        if sim.qpos().len() < 3 {
-            return Err(Error::env(
-                "ant",
-                format!(
-                    "the model has {} generalized positions; x, y and the height need 3",
-                    sim.qpos().len()
-                ),
-            ));
-        }
-        let main_body = match &spec.main_body {
-            BodyRef::Id(id) if *id < sim.nbody() => *id,
-            BodyRef::Id(id) => {
-                return Err(Error::spec(format!(
-                    "ant: main_body = {id}, but the model has {} bodies",
-                    sim.nbody()
-                )));
-            }
-            BodyRef::Name(name) => sim.body_id(name)?,
-        };
+        require_positions("ant", &sim, 3, "x, y and the height")?;
+        let main_body = main_body_id(&sim, &spec.main_body)?;
         Ok(Self {
             sim,
             spec,
@@ -171,8 +142,7 @@ impl Ant {
 
     /// `_get_obs` from the clipped contact forces of [`Ant::contact_forces`].
     fn observation_with(&self, contact_forces: &[f64]) -> Vec<f64> {
-        let mut obs = self.sim.qpos()[self.skipped()..].to_vec();
-        obs.extend_from_slice(self.sim.qvel());
+        let mut obs = positions_velocities(&self.sim, self.skipped());
         if self.spec.include_cfrc_ext_in_observation {
             // `contact_forces[1:]`: the world body's row is left out.
             obs.extend_from_slice(contact_forces.get(6..).unwrap_or(&[]));
@@ -209,7 +179,7 @@ impl MujocoTask for Ant {
         } else {
             0
         };
-        self.sim.qpos().len() + self.sim.qvel().len() - self.skipped() + contact
+        positions_velocities_dim(&self.sim, self.skipped()) + contact
     }
 
     fn observation(&self) -> Vec<f64> {
@@ -217,10 +187,12 @@ impl MujocoTask for Ant {
     }
 
     fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
-        let s = self.spec.reset_noise_scale;
-        let qpos = MujocoSim::uniform_noise(rng, self.sim.init_qpos(), s);
-        let qvel = MujocoSim::normal_noise(rng, self.sim.init_qvel(), s);
-        self.sim.set_state(&qpos, &qvel)
+        reset_with_noise(
+            &mut self.sim,
+            rng,
+            self.spec.reset_noise_scale,
+            Noise::Normal,
+        )
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step> {
@@ -246,4 +218,35 @@ impl MujocoTask for Ant {
             truncated: false,
         })
     }
+}
+
+/// The id of `main_body` in the model of `sim`. An id past the last body, or a name that is
+/// no body's, is a spec error naming the field and listing the bodies (with the closest name
+/// when one is close).
+fn main_body_id(sim: &MujocoSim, main_body: &BodyRef) -> Result<usize> {
+    let problem = match main_body {
+        BodyRef::Id(id) if *id < sim.nbody() => return Ok(*id),
+        BodyRef::Id(id) => format!(
+            "main_body = {id}, but the model has {} bodies (ids 0 to {});",
+            sim.nbody(),
+            sim.nbody().saturating_sub(1)
+        ),
+        BodyRef::Name(name) => {
+            if let Some(id) = sim.body_id(name) {
+                return Ok(id);
+            }
+            let names = sim.body_names();
+            let hint = deer_core::registry::suggest(name, names.iter().copied())
+                .map(|s| format!("; did you mean `{s}`?"))
+                .unwrap_or_else(|| ";".to_string());
+            format!("main_body = {name:?} is not a body of the model{hint}")
+        }
+    };
+    let names = sim.body_names();
+    let list = if names.is_empty() {
+        "none named".to_string()
+    } else {
+        names.join(", ")
+    };
+    Err(Error::spec(format!("ant: {problem} bodies: {list}")))
 }

@@ -1,7 +1,12 @@
-//! Helpers shared by the v5 ports: NumPy's `clip` and `linalg.norm` to the bit, and range
-//! arguments that JSON cannot carry to gymnasium.
+//! Helpers shared by the v5 ports: NumPy's `clip`, `linalg.norm` and the float32 control cost
+//! to the bit, the model-size checks, gymnasium's reset noise laws, the `qpos[skip..]` then
+//! `qvel` observation and the forward-velocity step of HalfCheetah and Swimmer.
 
-use deer_core::{Error, GymnasiumEquivalent, Result};
+use deer_core::{Error, Result, Step};
+use rand_chacha::ChaCha8Rng;
+
+use super::sim::MujocoSim;
+use crate::numpy_sum::numpy_sum_of_squares;
 
 /// `np.clip(x, lo, hi)` for float64, to the bit: a NaN in `x` or in a bound gives NaN (that
 /// of `lo`, else of `hi`, else of `x`, as NumPy picks it), and a tie keeps `x` (so
@@ -29,29 +34,102 @@ pub(crate) fn norm(x: &[f64]) -> f64 {
     x.iter().fold(0.0f64, |acc, &v| v.mul_add(v, acc)).sqrt()
 }
 
-/// Makes a `(low, high)` range kwarg expressible as JSON. JSON has no infinity (serde turns
-/// it into `null`, which gymnasium would get as `None`), so a range with a non-finite bound
-/// is left out of the kwargs when it equals gymnasium's default (gymnasium then uses that
-/// same default), and is an error otherwise.
-pub(crate) fn range_kwarg(
-    eq: &mut GymnasiumEquivalent,
-    name: &str,
-    range: (f64, f64),
-    default: (f64, f64),
+/// `weight * np.sum(np.square(action))` for a float32 action: NumPy 2 keeps it float32 (the
+/// Python float weight is cast to float32 first).
+pub(crate) fn control_cost(weight: f64, action: &[f32]) -> f32 {
+    weight as f32 * numpy_sum_of_squares(action)
+}
+
+/// `Ok` when the model of `env` has at least `n` generalized positions (`nq >= n`), else an
+/// error naming `what` uses them (e.g. "x, z and the angle"). Every task checks this in its
+/// constructor, so its indexing of `qpos` and its observation length (`nq - skip + ...`)
+/// cannot go out of range.
+pub(crate) fn require_positions(env: &str, sim: &MujocoSim, n: usize, what: &str) -> Result<()> {
+    require(env, sim.qpos().len(), n, "positions", what)
+}
+
+/// `Ok` when the model of `env` has at least `n` generalized velocities (`nv >= n`), else an
+/// error naming `what` uses them (see [`require_positions`]).
+pub(crate) fn require_velocities(env: &str, sim: &MujocoSim, n: usize, what: &str) -> Result<()> {
+    require(env, sim.qvel().len(), n, "velocities", what)
+}
+
+fn require(env: &str, have: usize, n: usize, kind: &str, what: &str) -> Result<()> {
+    if have < n {
+        return Err(Error::env(
+            env,
+            format!("the model has {have} generalized {kind}; it needs at least {n} ({what})"),
+        ));
+    }
+    Ok(())
+}
+
+/// gymnasium's law for the reset noise on `qvel` (that on `qpos` is always uniform).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Noise {
+    /// `U[-s, s)`: `np_random.uniform(low=-s, high=s, size=nv)`.
+    Uniform,
+    /// `s N(0, 1)`: `s * np_random.standard_normal(nv)`.
+    Normal,
+}
+
+/// gymnasium's common `reset_model`: `init_qpos + U[-s, s)`, then `init_qvel` plus noise of
+/// `qvel_law` (drawn after `qpos`, as gymnasium draws them), then `set_state`.
+pub(crate) fn reset_with_noise(
+    sim: &mut MujocoSim,
+    rng: &mut ChaCha8Rng,
+    s: f64,
+    qvel_law: Noise,
 ) -> Result<()> {
-    if range.0.is_finite() && range.1.is_finite() {
-        return Ok(());
-    }
-    if range == default {
-        eq.kwargs.remove(name);
-        Ok(())
-    } else {
-        Err(Error::spec(format!(
-            "{}: {name} = ({}, {}) has a non-finite bound other than gymnasium's default, \
-             which cannot be passed to gymnasium as JSON",
-            eq.id, range.0, range.1
-        )))
-    }
+    let qpos = MujocoSim::uniform_noise(rng, sim.init_qpos(), s);
+    let qvel = match qvel_law {
+        Noise::Uniform => MujocoSim::uniform_noise(rng, sim.init_qvel(), s),
+        Noise::Normal => MujocoSim::normal_noise(rng, sim.init_qvel(), s),
+    };
+    sim.set_state(&qpos, &qvel)
+}
+
+/// The length of `qpos[skip..]` then `qvel`: `nq - skip + nv` (`skip <= nq` is checked by
+/// [`require_positions`] in the task's constructor).
+pub(crate) fn positions_velocities_dim(sim: &MujocoSim, skip: usize) -> usize {
+    sim.qpos().len() - skip + sim.qvel().len()
+}
+
+/// `np.concatenate([qpos[skip:], qvel])`.
+pub(crate) fn positions_velocities(sim: &MujocoSim, skip: usize) -> Vec<f64> {
+    let mut obs = Vec::with_capacity(positions_velocities_dim(sim, skip));
+    obs.extend_from_slice(&sim.qpos()[skip..]);
+    obs.extend_from_slice(sim.qvel());
+    obs
+}
+
+/// gymnasium's `do_simulation` framed by the x position `qpos[0]`: simulates `action` and
+/// returns `(x_after - x_before) / dt` (needs `nq >= 1`, see [`require_positions`]).
+pub(crate) fn simulate_x_velocity(sim: &mut MujocoSim, action: &[f32]) -> Result<f64> {
+    let x_before = sim.qpos()[0];
+    sim.do_simulation(action)?;
+    Ok((sim.qpos()[0] - x_before) / sim.dt())
+}
+
+/// The `step` of HalfCheetah and Swimmer: reward `forward_reward_weight * ẋ` (float64) less
+/// the float32 control cost (widened), never terminated; observation `qpos[skip..]` then
+/// `qvel`.
+pub(crate) fn forward_step(
+    sim: &mut MujocoSim,
+    skip: usize,
+    forward_reward_weight: f64,
+    ctrl_cost_weight: f64,
+    action: &[f32],
+) -> Result<Step> {
+    let x_velocity = simulate_x_velocity(sim, action)?;
+    let forward_reward = forward_reward_weight * x_velocity;
+    let ctrl_cost = control_cost(ctrl_cost_weight, action);
+    Ok(Step {
+        obs: positions_velocities(sim, skip),
+        reward: forward_reward - f64::from(ctrl_cost),
+        terminated: false,
+        truncated: false,
+    })
 }
 
 #[cfg(test)]

@@ -44,11 +44,6 @@ impl<T: MujocoTask> MujocoEnv<T> {
         })
     }
 
-    /// The task.
-    pub fn task(&self) -> &T {
-        &self.task
-    }
-
     /// `MujocoEnv::new(task)` with gymnasium's time limit, boxed: what a spec builds.
     pub fn boxed_with_limit(task: T, max_episode_steps: u64) -> Result<Box<dyn Env>>
     where

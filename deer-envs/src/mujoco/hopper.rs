@@ -1,13 +1,16 @@
-//! `hopper`: gymnasium's Hopper-v5, natively. Also the step, observation and reset shared
-//! with [`super::walker2d`] (gymnasium's two planar walkers differ only in `is_healthy`).
+//! `hopper`: gymnasium's Hopper-v5, natively. Also the step, observation and model check
+//! shared with [`super::walker2d`] (gymnasium's two planar walkers differ only in
+//! `is_healthy`).
 
-use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
+use deer_core::{Env, EnvSpec, GymnasiumEquivalent, Result, Step};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::common::{clip, range_kwarg};
+use super::common::{
+    Noise, clip, control_cost, positions_velocities_dim, require_positions, reset_with_noise,
+    simulate_x_velocity,
+};
 use super::env::{MujocoEnv, MujocoTask};
-use super::half_cheetah::control_cost;
 use super::sim::MujocoSim;
 
 /// gymnasium's Hopper-v5 with its constructor arguments (defaults as gymnasium's).
@@ -75,28 +78,7 @@ impl EnvSpec for HopperSpec {
     }
 
     fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
-        let mut eq = GymnasiumEquivalent::from_spec("Hopper-v5", self)?;
-        let default = Self::default();
-        for (name, range, default) in [
-            (
-                "healthy_state_range",
-                self.healthy_state_range,
-                default.healthy_state_range,
-            ),
-            (
-                "healthy_z_range",
-                self.healthy_z_range,
-                default.healthy_z_range,
-            ),
-            (
-                "healthy_angle_range",
-                self.healthy_angle_range,
-                default.healthy_angle_range,
-            ),
-        ] {
-            range_kwarg(&mut eq, name, range, default)?;
-        }
-        Ok(Some(eq))
+        GymnasiumEquivalent::from_spec("Hopper-v5", self).map(Some)
     }
 }
 
@@ -118,7 +100,7 @@ impl Hopper {
     pub fn new(spec: HopperSpec) -> Result<Self> {
         let sim =
             MujocoSim::load("hopper", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
-        check_planar_model("hopper", &sim)?;
+        require_planar_positions("hopper", &sim)?;
         Ok(Self { sim, spec })
     }
 
@@ -149,9 +131,9 @@ impl MujocoTask for Hopper {
     }
 
     fn observation_dim(&self) -> usize {
-        planar_observation_dim(
+        positions_velocities_dim(
             &self.sim,
-            self.spec.exclude_current_positions_from_observation,
+            usize::from(self.spec.exclude_current_positions_from_observation),
         )
     }
 
@@ -163,7 +145,12 @@ impl MujocoTask for Hopper {
     }
 
     fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
-        planar_reset(&mut self.sim, rng, self.spec.reset_noise_scale)
+        reset_with_noise(
+            &mut self.sim,
+            rng,
+            self.spec.reset_noise_scale,
+            Noise::Uniform,
+        )
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step> {
@@ -192,22 +179,8 @@ pub(crate) struct PlanarRewards {
 
 /// The planar walkers read `qpos[0]` (x), `qpos[1]` (z) and `qpos[2]` (angle): a model with
 /// fewer positions is an error here (gymnasium fails on it in `is_healthy`).
-pub(crate) fn check_planar_model(env: &str, sim: &MujocoSim) -> Result<()> {
-    if sim.qpos().len() < 3 {
-        return Err(Error::env(
-            env,
-            format!(
-                "the model has {} generalized positions; x, z and the angle need 3",
-                sim.qpos().len()
-            ),
-        ));
-    }
-    Ok(())
-}
-
-/// The observation's length: `nq + nv`, less the x position if excluded.
-pub(crate) fn planar_observation_dim(sim: &MujocoSim, exclude_x: bool) -> usize {
-    sim.qpos().len() + sim.qvel().len() - usize::from(exclude_x)
+pub(crate) fn require_planar_positions(env: &str, sim: &MujocoSim) -> Result<()> {
+    require_positions(env, sim, 3, "x, z and the angle")
 }
 
 /// `qpos[1..]` (or all of `qpos`) then `np.clip(qvel, -10, 10)`.
@@ -215,13 +188,6 @@ pub(crate) fn planar_observation(sim: &MujocoSim, exclude_x: bool) -> Vec<f64> {
     let mut obs = sim.qpos()[usize::from(exclude_x)..].to_vec();
     obs.extend(sim.qvel().iter().map(|&v| clip(v, -10.0, 10.0)));
     obs
-}
-
-/// `U[-s, s)` noise on both `qpos` and `qvel`.
-pub(crate) fn planar_reset(sim: &mut MujocoSim, rng: &mut ChaCha8Rng, s: f64) -> Result<()> {
-    let qpos = MujocoSim::uniform_noise(rng, sim.init_qpos(), s);
-    let qvel = MujocoSim::uniform_noise(rng, sim.init_qvel(), s);
-    sim.set_state(&qpos, &qvel)
 }
 
 /// gymnasium's planar walker `step`: `forward_reward_weight * ẋ + healthy_reward *
@@ -233,10 +199,7 @@ pub(crate) fn planar_step<T: MujocoTask>(
     action: &[f32],
     is_healthy: fn(&T) -> bool,
 ) -> Result<Step> {
-    let sim = task.sim_mut();
-    let x_before = sim.qpos()[0];
-    sim.do_simulation(action)?;
-    let x_velocity = (sim.qpos()[0] - x_before) / sim.dt();
+    let x_velocity = simulate_x_velocity(task.sim_mut(), action)?;
     let obs = task.observation();
     let healthy = is_healthy(task);
     let forward_reward = rewards.forward_reward_weight * x_velocity;

@@ -4,9 +4,8 @@ use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::common::norm;
+use super::common::{control_cost, norm, require_positions, require_velocities};
 use super::env::{MujocoEnv, MujocoTask};
-use super::half_cheetah::control_cost;
 use super::sim::MujocoSim;
 
 /// gymnasium's Reacher-v5 with its constructor arguments (defaults as gymnasium's).
@@ -75,18 +74,16 @@ impl Reacher {
     pub fn new(spec: ReacherSpec) -> Result<Self> {
         let sim =
             MujocoSim::load("reacher", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
-        let (nq, nv) = (sim.qpos().len(), sim.qvel().len());
-        if nq < 2 || nv < 2 {
-            return Err(Error::env(
-                "reacher",
-                format!(
-                    "the model has {nq} generalized positions and {nv} velocities; the arm's \
-                     two joints (and the target's two) need at least 2 of each"
-                ),
-            ));
-        }
-        let fingertip = sim.body_id("fingertip")?;
-        let target = sim.body_id("target")?;
+        let what = "the arm's two joints and the target's two";
+        require_positions("reacher", &sim, 2, what)?;
+        require_velocities("reacher", &sim, 2, what)?;
+        let body = |name: &str| {
+            sim.body_id(name).ok_or_else(|| {
+                Error::env("reacher", format!("the model has no body named `{name}`"))
+            })
+        };
+        let fingertip = body("fingertip")?;
+        let target = body("target")?;
         Ok(Self {
             sim,
             spec,

@@ -47,6 +47,10 @@ pub fn route_mujoco_log() {
     });
 }
 
+/// The most physics steps per env step that a spec may ask for: gymnasium's envs use 2 to 5,
+/// and a huge `frame_skip` would make one env step run for hours.
+pub const MAX_FRAME_SKIP: u32 = 1000;
+
 /// A MuJoCo simulation as gymnasium's `MujocoEnv` holds it: the model, its data, the frame
 /// skip, the initial `qpos`/`qvel` and the action space (the actuators' control ranges as
 /// float32).
@@ -72,10 +76,13 @@ impl std::fmt::Debug for MujocoSim {
 }
 
 impl MujocoSim {
-    /// Loads `xml_file` (see [`resolve_xml`]) with `frame_skip` physics steps per env step.
+    /// Loads `xml_file` (see [`resolve_xml`]) with `frame_skip` physics steps per env step;
+    /// a `frame_skip` of 0 or over [`MAX_FRAME_SKIP`] is a spec error.
     pub fn load(env: &str, xml_file: &str, frame_skip: u32) -> Result<Self> {
-        if frame_skip == 0 {
-            return Err(Error::spec(format!("{env}: frame_skip must be at least 1")));
+        if !(1..=MAX_FRAME_SKIP).contains(&frame_skip) {
+            return Err(Error::spec(format!(
+                "{env}: frame_skip = {frame_skip}, but it must be from 1 to {MAX_FRAME_SKIP}"
+            )));
         }
         let path = resolve_xml(xml_file);
         if !path.is_file() {
@@ -118,7 +125,7 @@ impl MujocoSim {
     /// Skips `mj_rnePostConstraint` after each step, for a task whose observation and
     /// reward never read what it computes (`cacc`, `cfrc_int`, `cfrc_ext`): the state, the
     /// observations and the rewards stay bit-identical to gymnasium's, and a step is a few
-    /// percent cheaper. Those three arrays of [`MujocoSim::data`] are then not current.
+    /// percent cheaper. Those three arrays (so [`MujocoSim::cfrc_ext`]) are then not current.
     pub fn without_post_constraint(mut self) -> Self {
         self.post_constraint = false;
         self
@@ -154,17 +161,24 @@ impl MujocoSim {
         &self.init_qvel
     }
 
-    /// The MuJoCo data, for observation terms (`cfrc_ext`, body positions, ...).
-    pub fn data(&self) -> &MjData<Box<MjModel>> {
-        &self.data
+    /// The id of body `name`, if the model has one of that name.
+    pub fn body_id(&self, name: &str) -> Option<usize> {
+        // MuJoCo's names are C strings: one with a NUL cannot be a body's (and `name_to_id`
+        // would panic on it).
+        if name.contains('\0') {
+            return None;
+        }
+        self.data.model().name_to_id(MjtObjBase::mjOBJ_BODY, name)
     }
 
-    /// The id of body `name`.
-    pub fn body_id(&self, name: &str) -> Result<usize> {
-        self.data
-            .model()
-            .name_to_id(MjtObjBase::mjOBJ_BODY, name)
-            .ok_or_else(|| Error::env(&self.name, format!("the model has no body named `{name}`")))
+    /// The names of the bodies in id order, the world's (`world`) first; unnamed bodies are
+    /// left out.
+    pub fn body_names(&self) -> Vec<&str> {
+        let model = self.data.model();
+        (0..self.nbody())
+            .filter_map(|id| model.id_to_name(MjtObjBase::mjOBJ_BODY, id))
+            .filter(|name| !name.is_empty())
+            .collect()
     }
 
     /// The Cartesian position of body `id` (gymnasium's `get_body_com`, i.e. `data.body(..).xpos`).

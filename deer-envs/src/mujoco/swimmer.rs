@@ -1,11 +1,14 @@
 //! `swimmer`: gymnasium's Swimmer-v5, natively.
 
-use deer_core::{Env, EnvSpec, Error, GymnasiumEquivalent, Result, Step};
+use deer_core::{Env, EnvSpec, GymnasiumEquivalent, Result, Step};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::common::{
+    Noise, forward_step, positions_velocities, positions_velocities_dim, require_positions,
+    reset_with_noise,
+};
 use super::env::{MujocoEnv, MujocoTask};
-use super::half_cheetah::control_cost;
 use super::sim::MujocoSim;
 
 /// gymnasium's Swimmer-v5 with its constructor arguments (defaults as gymnasium's).
@@ -76,15 +79,7 @@ impl Swimmer {
     pub fn new(spec: SwimmerSpec) -> Result<Self> {
         let sim =
             MujocoSim::load("swimmer", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
-        if sim.qpos().len() < 2 {
-            return Err(Error::env(
-                "swimmer",
-                format!(
-                    "the model has {} generalized positions; x and y need 2",
-                    sim.qpos().len()
-                ),
-            ));
-        }
+        require_positions("swimmer", &sim, 2, "x and y")?;
         Ok(Self { sim, spec })
     }
 
@@ -103,33 +98,30 @@ impl MujocoTask for Swimmer {
     }
 
     fn observation_dim(&self) -> usize {
-        self.sim.qpos().len() + self.sim.qvel().len() - self.skipped()
+        positions_velocities_dim(&self.sim, self.skipped())
     }
 
     fn observation(&self) -> Vec<f64> {
-        let mut obs = self.sim.qpos()[self.skipped()..].to_vec();
-        obs.extend_from_slice(self.sim.qvel());
-        obs
+        positions_velocities(&self.sim, self.skipped())
     }
 
     fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
-        let s = self.spec.reset_noise_scale;
-        let qpos = MujocoSim::uniform_noise(rng, self.sim.init_qpos(), s);
-        let qvel = MujocoSim::uniform_noise(rng, self.sim.init_qvel(), s);
-        self.sim.set_state(&qpos, &qvel)
+        reset_with_noise(
+            &mut self.sim,
+            rng,
+            self.spec.reset_noise_scale,
+            Noise::Uniform,
+        )
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step> {
-        let x_before = self.sim.qpos()[0];
-        self.sim.do_simulation(action)?;
-        let x_velocity = (self.sim.qpos()[0] - x_before) / self.sim.dt();
-        let forward_reward = self.spec.forward_reward_weight * x_velocity;
-        let ctrl_cost = control_cost(self.spec.ctrl_cost_weight, action);
-        Ok(Step {
-            obs: self.observation(),
-            reward: forward_reward - f64::from(ctrl_cost),
-            terminated: false,
-            truncated: false,
-        })
+        let skip = self.skipped();
+        forward_step(
+            &mut self.sim,
+            skip,
+            self.spec.forward_reward_weight,
+            self.spec.ctrl_cost_weight,
+            action,
+        )
     }
 }

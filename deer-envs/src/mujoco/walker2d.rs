@@ -1,16 +1,13 @@
-//! `walker2d`: gymnasium's Walker2d-v5, natively (the step, observation and reset of
+//! `walker2d`: gymnasium's Walker2d-v5, natively (the step, observation and model check of
 //! [`super::hopper`], with Walker2d's own `is_healthy`).
 
 use deer_core::{Env, EnvSpec, GymnasiumEquivalent, Result, Step};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::common::range_kwarg;
+use super::common::{Noise, positions_velocities_dim, reset_with_noise};
 use super::env::{MujocoEnv, MujocoTask};
-use super::hopper::{
-    PlanarRewards, check_planar_model, planar_observation, planar_observation_dim, planar_reset,
-    planar_step,
-};
+use super::hopper::{PlanarRewards, planar_observation, planar_step, require_planar_positions};
 use super::sim::MujocoSim;
 
 /// gymnasium's Walker2d-v5 with its constructor arguments (defaults as gymnasium's).
@@ -73,21 +70,7 @@ impl EnvSpec for Walker2dSpec {
     }
 
     fn gymnasium_equivalent(&self) -> Result<Option<GymnasiumEquivalent>> {
-        let mut eq = GymnasiumEquivalent::from_spec("Walker2d-v5", self)?;
-        let default = Self::default();
-        range_kwarg(
-            &mut eq,
-            "healthy_z_range",
-            self.healthy_z_range,
-            default.healthy_z_range,
-        )?;
-        range_kwarg(
-            &mut eq,
-            "healthy_angle_range",
-            self.healthy_angle_range,
-            default.healthy_angle_range,
-        )?;
-        Ok(Some(eq))
+        GymnasiumEquivalent::from_spec("Walker2d-v5", self).map(Some)
     }
 }
 
@@ -109,7 +92,7 @@ impl Walker2d {
     pub fn new(spec: Walker2dSpec) -> Result<Self> {
         let sim =
             MujocoSim::load("walker2d", &spec.xml_file, spec.frame_skip)?.without_post_constraint();
-        check_planar_model("walker2d", &sim)?;
+        require_planar_positions("walker2d", &sim)?;
         Ok(Self { sim, spec })
     }
 
@@ -135,9 +118,9 @@ impl MujocoTask for Walker2d {
     }
 
     fn observation_dim(&self) -> usize {
-        planar_observation_dim(
+        positions_velocities_dim(
             &self.sim,
-            self.spec.exclude_current_positions_from_observation,
+            usize::from(self.spec.exclude_current_positions_from_observation),
         )
     }
 
@@ -149,7 +132,12 @@ impl MujocoTask for Walker2d {
     }
 
     fn reset_model(&mut self, rng: &mut ChaCha8Rng) -> Result<()> {
-        planar_reset(&mut self.sim, rng, self.spec.reset_noise_scale)
+        reset_with_noise(
+            &mut self.sim,
+            rng,
+            self.spec.reset_noise_scale,
+            Noise::Uniform,
+        )
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Step> {

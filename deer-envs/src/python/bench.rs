@@ -4,7 +4,9 @@ use std::process::Command;
 use std::time::Instant;
 
 use deer_core::{Env, Error, Result};
-use rand::{Rng, SeedableRng};
+
+use super::verify::random_action;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// The reference loop, `scripts/bench_env.py`, embedded so the binary runs it anywhere.
@@ -13,16 +15,8 @@ const PYTHON_LOOP: &str = include_str!("../../../scripts/bench_env.py");
 /// `steps` actions uniform in `env`'s action box, made before timing.
 pub fn random_actions(env: &dyn Env, steps: usize, seed: u64) -> Vec<Vec<f32>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let space = env.action_space();
     (0..steps)
-        .map(|_| {
-            space
-                .low()
-                .iter()
-                .zip(space.high())
-                .map(|(&lo, &hi)| rng.random_range(lo..=hi) as f32)
-                .collect()
-        })
+        .map(|_| random_action(env, 0.0, &mut rng))
         .collect()
 }
 
@@ -39,13 +33,16 @@ pub fn steps_per_second(env: &mut dyn Env, actions: &[Vec<f32>], seed: u64) -> R
     Ok(actions.len() as f64 / start.elapsed().as_secs_f64())
 }
 
-/// Steps/s of gymnasium env `id` in a plain Python loop, run by the venv's interpreter (in
-/// the temporary folder: Python's `mujoco` writes `MUJOCO_LOG.TXT` where it runs).
+/// Steps/s of gymnasium env `id` in a plain Python loop, run by the venv's interpreter in
+/// isolated mode (`-I`: no working folder or user paths on `sys.path`) inside a private
+/// temporary folder, which takes the `MUJOCO_LOG.TXT` that Python's `mujoco` writes.
 pub fn python_steps_per_second(id: &str, steps: usize, seed: u64) -> Result<f64> {
-    let python = std::env::var("DEER_PYTHON").unwrap_or_else(|_| env!("DEER_PYTHON").to_string());
-    let output = Command::new(&python)
-        .current_dir(std::env::temp_dir())
-        .args(["-c", PYTHON_LOOP, "--id", id])
+    let python = env!("DEER_PYTHON");
+    let scratch = tempfile::tempdir()
+        .map_err(|e| Error::env(id, format!("cannot make a temporary folder: {e}")))?;
+    let output = Command::new(python)
+        .current_dir(scratch.path())
+        .args(["-I", "-c", PYTHON_LOOP, "--id", id])
         .args(["--steps", &steps.to_string(), "--seed", &seed.to_string()])
         .output()
         .map_err(|e| Error::env(id, format!("cannot run {python}: {e}")))?;

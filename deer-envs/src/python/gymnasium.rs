@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use serde::{Deserialize, Serialize};
 
-use super::runtime::{helpers, json_map_to_py, py_error, with_python};
+use super::runtime::{helpers, py_error, toml_table_to_py, with_python};
 
 /// A gymnasium env by id: `{ type = "gymnasium", id = "HalfCheetah-v5", kwargs = { ... } }`.
 ///
@@ -20,9 +20,10 @@ use super::runtime::{helpers, json_map_to_py, py_error, with_python};
 pub struct GymnasiumSpec {
     /// The registered env id, e.g. `HalfCheetah-v5` (gymnasium's `module:Id` form works too).
     pub id: String,
-    /// Keyword arguments of `gymnasium.make` (the env's constructor arguments).
-    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
-    pub kwargs: serde_json::Map<String, serde_json::Value>,
+    /// Keyword arguments of `gymnasium.make` (the env's constructor arguments); `inf` and
+    /// `nan` reach Python as floats.
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub kwargs: toml::Table,
     /// A Python module to import first (it may register the env); searched in the venv and
     /// the working folder.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -58,6 +59,8 @@ pub struct GymnasiumEnv {
     helpers: Py<PyModule>,
     /// The action space's dtype, or `None` when it is float32 (sent as made, no copy).
     action_dtype: Option<Py<PyAny>>,
+    /// The action space's shape when it is not flat (actions are reshaped to it).
+    action_shape: Option<Vec<usize>>,
     observation_space: BoxSpace,
     action_space: BoxSpace,
 }
@@ -86,7 +89,13 @@ impl GymnasiumEnv {
                     e,
                 )
             })?;
-            let kwargs = json_map_to_py(py, &spec.kwargs).map_err(|e| fail("kwargs", e))?;
+            if spec.kwargs.contains_key("render_mode") {
+                return Err(Error::spec(format!(
+                    "gymnasium env `{id}`: kwargs.render_mode is not supported (deer steps envs \
+                     headless; rendering windows would need a display)"
+                )));
+            }
+            let kwargs = toml_table_to_py(py, &spec.kwargs).map_err(|e| fail("kwargs", e))?;
             if let Some(steps) = spec.max_episode_steps {
                 kwargs
                     .set_item("max_episode_steps", steps)
@@ -120,16 +129,13 @@ impl GymnasiumEnv {
                 } else {
                     Some(action_dtype.unbind())
                 },
+                action_shape: (action_space.shape().len() != 1)
+                    .then(|| action_space.shape().to_vec()),
                 observation_space,
                 action_space,
                 id: id.clone(),
             })
         })
-    }
-
-    /// The Python env object, e.g. to call a method deer does not wrap.
-    pub fn py_env(&self) -> &Py<PyAny> {
-        &self.env
     }
 
     fn fail(&self, py: Python<'_>, context: &str, err: PyErr) -> Error {
@@ -203,6 +209,11 @@ impl Env for GymnasiumEnv {
             .check_len(action, &format!("{} action", self.id))?;
         with_python(|py| {
             let mut array = PyArray1::from_slice(py, action).into_any();
+            if let Some(shape) = &self.action_shape {
+                array = array
+                    .call_method1("reshape", (shape.clone(),))
+                    .map_err(|e| self.fail(py, "step", e))?;
+            }
             if let Some(dtype) = &self.action_dtype {
                 array = array
                     .call_method1("astype", (dtype.bind(py),))

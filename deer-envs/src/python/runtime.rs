@@ -87,42 +87,32 @@ pub fn py_error(py: Python<'_>, env: &str, context: &str, err: PyErr) -> Error {
     Error::env(env, text)
 }
 
-/// A JSON value as the equivalent Python object (`null` → `None`, arrays → lists,
-/// objects → dicts).
-pub fn json_to_py<'py>(py: Python<'py>, value: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
-    use serde_json::Value;
+/// A TOML value as the equivalent Python object (arrays → lists, tables → dicts, dates →
+/// their TOML text; `inf` and `nan` stay floats).
+pub fn toml_to_py<'py>(py: Python<'py>, value: &toml::Value) -> PyResult<Bound<'py, PyAny>> {
+    use toml::Value;
     Ok(match value {
-        Value::Null => py.None().into_bound(py),
-        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any(),
-        Value::Number(n) => {
-            if let Some(i) = n.as_i64() {
-                i.into_pyobject(py)?.into_any()
-            } else if let Some(u) = n.as_u64() {
-                u.into_pyobject(py)?.into_any()
-            } else {
-                n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any()
-            }
-        }
+        Value::Boolean(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        Value::Integer(i) => i.into_pyobject(py)?.into_any(),
+        Value::Float(f) => f.into_pyobject(py)?.into_any(),
         Value::String(s) => s.into_pyobject(py)?.into_any(),
+        Value::Datetime(d) => d.to_string().into_pyobject(py)?.into_any(),
         Value::Array(items) => {
             let list = PyList::empty(py);
             for item in items {
-                list.append(json_to_py(py, item)?)?;
+                list.append(toml_to_py(py, item)?)?;
             }
             list.into_any()
         }
-        Value::Object(map) => json_map_to_py(py, map)?.into_any(),
+        Value::Table(table) => toml_table_to_py(py, table)?.into_any(),
     })
 }
 
-/// A JSON object as a Python dict.
-pub fn json_map_to_py<'py>(
-    py: Python<'py>,
-    map: &serde_json::Map<String, serde_json::Value>,
-) -> PyResult<Bound<'py, PyDict>> {
+/// A TOML table as a Python dict.
+pub fn toml_table_to_py<'py>(py: Python<'py>, table: &toml::Table) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
-    for (k, v) in map {
-        dict.set_item(k, json_to_py(py, v)?)?;
+    for (k, v) in table {
+        dict.set_item(k, toml_to_py(py, v)?)?;
     }
     Ok(dict)
 }

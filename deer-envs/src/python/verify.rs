@@ -51,17 +51,6 @@ impl EnvPair {
         Ok((gym_obs, native_obs))
     }
 
-    /// Sets both to `state` (after a reset, so the time limits restart) and returns both
-    /// observations, gymnasium's first.
-    pub fn start_from(&mut self, state: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
-        self.gymnasium.reset(Some(0))?;
-        self.native.reset(Some(0))?;
-        Ok((
-            self.gymnasium.set_sim_state(state)?,
-            self.native.set_sim_state(state)?,
-        ))
-    }
-
     /// One step of both with the same action: gymnasium's step first.
     pub fn step(&mut self, action: &[f32]) -> Result<(Step, Step)> {
         Ok((self.gymnasium.step(action)?, self.native.step(action)?))
@@ -141,18 +130,18 @@ fn abs_diff(x: f64, y: f64) -> f64 {
     }
 }
 
-/// A random action, uniform over the action box widened by 10% of its width on each side,
-/// so that some controls fall outside the range (MuJoCo clamps them; the control cost
-/// does not).
-pub fn random_action(env: &dyn Env, rng: &mut ChaCha8Rng) -> Vec<f32> {
+/// A random action, uniform over the action box widened by `margin` times its width on each
+/// side (`deer env verify` uses 0.1, so that some controls fall outside the range: MuJoCo
+/// clamps them, the control cost does not).
+pub fn random_action(env: &dyn Env, margin: f64, rng: &mut ChaCha8Rng) -> Vec<f32> {
     let space = env.action_space();
     space
         .low()
         .iter()
         .zip(space.high())
         .map(|(&lo, &hi)| {
-            let margin = 0.1 * (hi - lo);
-            rng.random_range((lo - margin)..=(hi + margin)) as f32
+            let m = margin * (hi - lo);
+            rng.random_range((lo - m)..=(hi + m)) as f32
         })
         .collect()
 }
@@ -170,7 +159,7 @@ pub fn verify(spec: &dyn EnvSpec, steps: usize, seed: u64) -> Result<(String, Di
             diff.episodes += 1;
             diff.observations(&a, &b);
         }
-        let action = random_action(pair.native.as_ref(), &mut rng);
+        let action = random_action(pair.native.as_ref(), 0.1, &mut rng);
         let (a, b) = pair.step(&action)?;
         diff.steps(&a, &b);
         start = a.done() || b.done();

@@ -1,0 +1,78 @@
+//! Adam: the settings of burn's optimizer (PyTorch's defaults), and a scalar Adam.
+
+use burn::optim::AdamConfig;
+use serde::{Deserialize, Serialize};
+
+/// Adam's settings. The defaults are PyTorch's `torch.optim.Adam` (betas 0.9/0.999,
+/// eps 1e-8; burn's own default eps is 1e-5), which CleanRL's and SB3's SAC use.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdamSettings {
+    /// β₁, the decay of the first moment (default 0.9).
+    pub beta1: f32,
+    /// β₂, the decay of the second moment (default 0.999).
+    pub beta2: f32,
+    /// ε, added to the root of the second moment (default 1e-8).
+    pub eps: f32,
+}
+
+impl Default for AdamSettings {
+    fn default() -> Self {
+        Self {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
+    }
+}
+
+impl AdamSettings {
+    /// burn's optimizer config with these settings.
+    pub fn config(&self) -> AdamConfig {
+        AdamConfig::new()
+            .with_beta_1(self.beta1)
+            .with_beta_2(self.beta2)
+            .with_epsilon(self.eps)
+    }
+}
+
+/// Adam on one scalar (SAC's `log α`), with PyTorch's update arithmetic:
+/// `θ -= lr · m̂ / (sqrt(v̂) + ε)`, `m̂ = m / (1-β₁ᵗ)`, `v̂ = v / (1-β₂ᵗ)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ScalarAdam {
+    /// The first moment.
+    pub m: f64,
+    /// The second moment.
+    pub v: f64,
+    /// Steps taken.
+    pub t: u64,
+}
+
+impl ScalarAdam {
+    /// One step on `theta` with gradient `grad`.
+    pub fn step(&mut self, theta: &mut f64, grad: f64, lr: f64, settings: &AdamSettings) {
+        let (b1, b2) = (f64::from(settings.beta1), f64::from(settings.beta2));
+        self.t += 1;
+        self.m = b1 * self.m + (1.0 - b1) * grad;
+        self.v = b2 * self.v + (1.0 - b2) * grad * grad;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let m_hat = self.m / (1.0 - b1.powi(t));
+        let v_hat = self.v / (1.0 - b2.powi(t));
+        *theta -= lr * m_hat / (v_hat.sqrt() + f64::from(settings.eps));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_scalar_step_moves_by_lr_in_the_gradients_direction() {
+        let mut adam = ScalarAdam::default();
+        let mut theta = 1.0;
+        adam.step(&mut theta, 0.5, 0.01, &AdamSettings::default());
+        // m̂ = g, v̂ = g²: the first step is lr · g / (|g| + ε).
+        assert!((theta - (1.0 - 0.01 * 0.5 / (0.5 + 1e-8))).abs() < 1e-12);
+        assert_eq!(adam.t, 1);
+    }
+}

@@ -1,0 +1,14 @@
+//! The NN blocks shared by encoders and agents, on burn's `flex` CPU backend.
+//!
+//! * [`mlp`]: a ReLU multilayer perceptron with PyTorch's default initialisation.
+//! * [`adam`]: Adam settings with PyTorch's defaults, and a scalar Adam for SAC's α.
+//! * [`store`]: safetensors save/load of a module, in PyTorch's layout.
+//! * [`tensor`]: conversions between `Vec<f32>` and tensors, and the devices.
+
+pub mod adam;
+pub mod mlp;
+pub mod store;
+pub mod tensor;
+
+pub use adam::{AdamSettings, ScalarAdam};
+pub use mlp::{Mlp, MlpConfig};
