@@ -31,7 +31,7 @@ fn every_builtin_plugin_is_registered() {
         (PluginKind::Env, builtin_envs()),
         (PluginKind::Delay, vec!["constant", "random_dropping"]),
         (PluginKind::Encoder, vec!["augmented", "identity"]),
-        (PluginKind::Agent, vec!["random"]),
+        (PluginKind::Agent, vec!["random", "sac"]),
     ];
     for (kind, names) in expected {
         assert_eq!(registry::names(kind), names, "{kind} plugins");

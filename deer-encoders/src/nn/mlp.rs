@@ -97,3 +97,80 @@ impl Mlp {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::nn::tensor::{matrix, train_device, values};
+    use rand::SeedableRng;
+
+    #[test]
+    fn every_parameter_receives_a_gradient() {
+        // burn initialises parameters lazily, and a lazily frozen parameter gets no
+        // gradient without any error: check each one.
+        let device = train_device();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mlp = MlpConfig {
+            input: 3,
+            hidden: vec![4, 4],
+            output: 2,
+        }
+        .init(&mut rng, &device);
+        let x = matrix(vec![0.5, -1.0, 2.0, 1.0, 0.0, -0.5], 2, 3, &device);
+        let grads = mlp.forward(x).square().mean().backward();
+        for (i, layer) in mlp.layers.iter().enumerate() {
+            let w = values(layer.weight.val().grad(&grads).unwrap()).unwrap();
+            assert!(
+                w.iter().any(|g| *g != 0.0),
+                "layer {i} weight gradient is all zero"
+            );
+            let b = layer.bias.as_ref().unwrap().val().grad(&grads);
+            assert!(b.is_some(), "layer {i} bias has no gradient");
+        }
+    }
+
+    #[test]
+    fn a_seed_reproduces_the_weights_and_polyak_blends() {
+        let device = crate::nn::tensor::plain_device();
+        let config = MlpConfig {
+            input: 2,
+            hidden: vec![3],
+            output: 1,
+        };
+        let init = |seed| config.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed), &device);
+        let (a, b) = (init(1), init(1));
+        let w = |m: &Mlp| values(m.layers[0].weight.val()).unwrap();
+        assert_eq!(w(&a), w(&b));
+        let mut target = init(2);
+        let before = w(&target);
+        target.polyak_from(&a, 0.25);
+        for ((t, s), new) in before.iter().zip(w(&a)).zip(w(&target)) {
+            assert!((new - (0.75 * t + 0.25 * s)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn safetensors_round_trip() {
+        let device = crate::nn::tensor::plain_device();
+        let config = MlpConfig {
+            input: 2,
+            hidden: vec![3],
+            output: 1,
+        };
+        let a = config.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1), &device);
+        let mut b = config.init(&mut rand_chacha::ChaCha8Rng::seed_from_u64(2), &device);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mlp.safetensors");
+        crate::nn::store::save(&a, &path).unwrap();
+        crate::nn::store::load(&mut b, &path).unwrap();
+        for (la, lb) in a.layers.iter().zip(&b.layers) {
+            assert_eq!(
+                values(la.weight.val()).unwrap(),
+                values(lb.weight.val()).unwrap()
+            );
+        }
+        assert!(crate::nn::store::load(&mut b, &dir.path().join("missing.safetensors")).is_err());
+    }
+}

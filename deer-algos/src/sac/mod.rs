@@ -1,0 +1,330 @@
+//! `sac`: Soft Actor-Critic (Haarnoja et al. 2018) as in CleanRL's `sac_continuous_action.py`.
+//!
+//! Twin critics with Polyak-averaged targets, a tanh-squashed Gaussian actor with the
+//! log-probability correction, automatic entropy tuning (target `-|A|`) or a fixed α, a
+//! delayed policy update (`policy_frequency`, repeated to compensate, as CleanRL does) and
+//! `learning_starts`. A truncated episode bootstraps from its last observation; a terminated
+//! one does not. SACAS is this agent over the `augmented` encoder: just a spec.
+
+pub mod networks;
+pub mod update;
+
+use std::path::Path;
+
+use burn::optim::ModuleOptimizer;
+use burn::prelude::*;
+use deer_core::agent::{ActMode, Agent, AgentContext, Metrics, Transition};
+use deer_core::replay::{Batch, ReplayBuffer};
+use deer_core::{AgentSpec, Error, InfoState, Result};
+use deer_encoders::nn::tensor::{matrix, plain_device, train_device, values};
+use deer_encoders::nn::{AdamSettings, ScalarAdam, store};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use networks::{Actor, TwinCritic};
+
+/// SAC's hyperparameters. Defaults are CleanRL's `sac_continuous_action.py` (v1.0) unless a
+/// field says otherwise.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacSpec {
+    /// Hidden layer widths of the actor and of each critic (CleanRL: `[256, 256]`).
+    pub hidden: Vec<usize>,
+    /// Replay buffer capacity (CleanRL `buffer_size`: 1e6).
+    pub buffer_size: usize,
+    /// Discount γ (CleanRL: 0.99).
+    pub gamma: f64,
+    /// Target smoothing τ (CleanRL: 0.005).
+    pub tau: f64,
+    /// Minibatch size (CleanRL: 256).
+    pub batch_size: usize,
+    /// Transitions stored before the first update (CleanRL: 5e3). The trainer's
+    /// `warmup_steps` decides separately how long actions are uniform random.
+    pub learning_starts: usize,
+    /// Actor learning rate (CleanRL `policy_lr`: 3e-4).
+    pub policy_lr: f64,
+    /// Critic learning rate, also α's (CleanRL `q_lr`: 1e-3).
+    pub q_lr: f64,
+    /// Actor (and α) updates every this many updates, then this many at once (CleanRL: 2).
+    pub policy_frequency: usize,
+    /// Target update every this many updates (CleanRL: 1).
+    pub target_network_frequency: usize,
+    /// The entropy coefficient α when `autotune` is off, and its start otherwise... CleanRL
+    /// starts the tuned α at 1 (`log α = 0`); the fixed α default is 0.2.
+    pub alpha: f64,
+    /// Tune α towards the target entropy `-|A|` (CleanRL: true).
+    pub autotune: bool,
+    /// Adam's β₁, β₂, ε (PyTorch's defaults, as CleanRL).
+    pub adam: AdamSettings,
+}
+
+impl Default for SacSpec {
+    fn default() -> Self {
+        Self {
+            hidden: vec![256, 256],
+            buffer_size: 1_000_000,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            learning_starts: 5_000,
+            policy_lr: 3e-4,
+            q_lr: 1e-3,
+            policy_frequency: 2,
+            target_network_frequency: 1,
+            alpha: 0.2,
+            autotune: true,
+            adam: AdamSettings::default(),
+        }
+    }
+}
+
+impl SacSpec {
+    fn validate(&self) -> Result<()> {
+        let bad = |msg: String| Err(Error::spec(format!("sac: {msg}")));
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad(format!(
+                "hidden = {:?} needs at least one non-zero width",
+                self.hidden
+            ));
+        }
+        if self.batch_size == 0 || self.buffer_size == 0 {
+            return bad("batch_size and buffer_size must be at least 1".into());
+        }
+        if self.policy_frequency == 0 || self.target_network_frequency == 0 {
+            return bad("policy_frequency and target_network_frequency must be at least 1".into());
+        }
+        for (name, v, lo, hi) in [("gamma", self.gamma, 0.0, 1.0), ("tau", self.tau, 0.0, 1.0)] {
+            if !(lo..=hi).contains(&v) {
+                return bad(format!("{name} = {v} must be in [{lo}, {hi}]"));
+            }
+        }
+        for (name, v) in [
+            ("policy_lr", self.policy_lr),
+            ("q_lr", self.q_lr),
+            ("alpha", self.alpha),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("{name} = {v} must be finite and non-negative"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[typetag::serde(name = "sac")]
+impl AgentSpec for SacSpec {
+    fn build(&self, ctx: &AgentContext) -> Result<Box<dyn deer_core::Agent>> {
+        self.validate()?;
+        Ok(Box::new(Sac::new(self.clone(), ctx)?))
+    }
+}
+
+deer_core::register_plugin!(
+    Agent,
+    "sac",
+    "Soft Actor-Critic (CleanRL's defaults): twin critics, tanh-Gaussian actor, tuned entropy"
+);
+
+/// The SAC agent.
+pub struct Sac {
+    spec: SacSpec,
+    obs_dim: usize,
+    action_dim: usize,
+    actor: Actor,
+    /// A copy of the actor without autodiff, for acting (refreshed after each actor update).
+    acting_actor: Actor,
+    critic: TwinCritic,
+    /// The targets, without autodiff.
+    target: TwinCritic,
+    actor_optim: ModuleOptimizer,
+    critic_optim: ModuleOptimizer,
+    log_alpha: f64,
+    alpha_optim: ScalarAdam,
+    target_entropy: f64,
+    scale: Vec<f32>,
+    bias: Vec<f32>,
+    buffer: ReplayBuffer,
+    batch: Batch,
+    rng: ChaCha8Rng,
+    updates: u64,
+}
+
+impl std::fmt::Debug for Sac {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sac")
+            .field("spec", &self.spec)
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Sac {
+    /// A fresh agent for `ctx`, initialised from its seed.
+    pub fn new(spec: SacSpec, ctx: &AgentContext) -> Result<Self> {
+        let obs_dim = ctx.obs_dim;
+        let space = &ctx.action_space;
+        let action_dim = space.dim();
+        if space
+            .low()
+            .iter()
+            .chain(space.high())
+            .any(|b| !b.is_finite())
+        {
+            return Err(Error::spec(
+                "sac: the action space must be bounded (the actor squashes into it)",
+            ));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(ctx.seed);
+        let device = train_device();
+        let actor = Actor::new(obs_dim, action_dim, &spec.hidden, &mut rng, &device);
+        let critic = TwinCritic::new(obs_dim, action_dim, &spec.hidden, &mut rng, &device);
+        let target = critic.valid();
+        let scale = space
+            .low()
+            .iter()
+            .zip(space.high())
+            .map(|(l, h)| ((h - l) / 2.0) as f32)
+            .collect();
+        let bias = space
+            .low()
+            .iter()
+            .zip(space.high())
+            .map(|(l, h)| ((h + l) / 2.0) as f32)
+            .collect();
+        Ok(Self {
+            acting_actor: actor.valid(),
+            actor,
+            critic,
+            target,
+            actor_optim: spec.adam.config().init(),
+            critic_optim: spec.adam.config().init(),
+            log_alpha: if spec.autotune { 0.0 } else { spec.alpha.ln() },
+            alpha_optim: ScalarAdam::default(),
+            target_entropy: -(action_dim as f64),
+            scale,
+            bias,
+            buffer: ReplayBuffer::new(spec.buffer_size, obs_dim, action_dim)?,
+            batch: Batch::default(),
+            rng,
+            updates: 0,
+            obs_dim,
+            action_dim,
+            spec,
+        })
+    }
+
+    /// The actor (on the training device).
+    pub fn actor_mut(&mut self) -> &mut Actor {
+        &mut self.actor
+    }
+
+    /// The critics (on the training device).
+    pub fn critic_mut(&mut self) -> &mut TwinCritic {
+        &mut self.critic
+    }
+
+    /// Makes the acting copy and the targets equal to the actor and the critics (after their
+    /// weights were set from outside, e.g. loaded).
+    pub fn sync_copies(&mut self) {
+        self.acting_actor = self.actor.valid();
+        self.target = self.critic.valid();
+    }
+
+    /// The current entropy coefficient α.
+    pub fn alpha(&self) -> f64 {
+        self.log_alpha.exp()
+    }
+
+    /// `[rows, action_dim]` standard-normal noise from the agent's RNG.
+    pub(crate) fn noise(&mut self, rows: usize, device: &Device) -> Tensor<2> {
+        let n = rows * self.action_dim;
+        let values: Vec<f32> = (0..n)
+            .map(|_| StandardNormal.sample(&mut self.rng))
+            .collect();
+        matrix(values, rows, self.action_dim, device)
+    }
+
+    /// The action box's half-width and centre as `[1, action]` tensors.
+    pub fn bounds(&self, device: &Device) -> (Tensor<2>, Tensor<2>) {
+        (
+            matrix(self.scale.clone(), 1, self.action_dim, device),
+            matrix(self.bias.clone(), 1, self.action_dim, device),
+        )
+    }
+}
+
+impl Agent for Sac {
+    fn act(&mut self, obs: &[f32], _info: &InfoState, mode: ActMode) -> Result<Vec<f32>> {
+        if obs.len() != self.obs_dim {
+            return Err(Error::Space(format!(
+                "sac: an observation of {} features, built for {}",
+                obs.len(),
+                self.obs_dim
+            )));
+        }
+        let device = plain_device();
+        let eps = self.noise(1, &device);
+        let (scale, bias) = self.bounds(&device);
+        let x = matrix(obs.to_vec(), 1, self.obs_dim, &device);
+        let sample = self.acting_actor.sample(x, eps, &scale, &bias);
+        values(match mode {
+            ActMode::Explore => sample.action,
+            ActMode::Deterministic => sample.mean_action,
+        })
+    }
+
+    fn observe(&mut self, t: &Transition<'_>) -> Result<()> {
+        self.buffer.push(
+            t.obs,
+            t.action,
+            t.reward as f32,
+            t.next_obs,
+            t.terminated,
+            t.truncated,
+        )
+    }
+
+    fn update(&mut self) -> Result<Metrics> {
+        if self.buffer.len() < self.spec.learning_starts.max(1) {
+            return Ok(Metrics::new());
+        }
+        update::update(self)
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        store::save(&self.actor, &dir.join("actor.safetensors"))?;
+        store::save(&self.critic, &dir.join("critic.safetensors"))?;
+        store::save(&self.target, &dir.join("critic_target.safetensors"))?;
+        let state = serde_json::json!({
+            "log_alpha": self.log_alpha,
+            "alpha_optim": self.alpha_optim,
+            "updates": self.updates,
+        });
+        let path = dir.join("sac_state.json");
+        std::fs::write(&path, state.to_string()).map_err(|e| Error::io(&path, e))
+    }
+
+    fn load(&mut self, dir: &Path) -> Result<()> {
+        store::load(&mut self.actor, &dir.join("actor.safetensors"))?;
+        store::load(&mut self.critic, &dir.join("critic.safetensors"))?;
+        store::load(&mut self.target, &dir.join("critic_target.safetensors"))?;
+        self.acting_actor = self.actor.valid();
+        let path = dir.join("sac_state.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let state: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+        let field = |name: &str| {
+            state
+                .get(name)
+                .cloned()
+                .ok_or_else(|| Error::Other(format!("{}: no `{name}`", path.display())))
+        };
+        let parse = |e: serde_json::Error| Error::Other(format!("{}: {e}", path.display()));
+        self.log_alpha = serde_json::from_value(field("log_alpha")?).map_err(parse)?;
+        self.alpha_optim = serde_json::from_value(field("alpha_optim")?).map_err(parse)?;
+        self.updates = serde_json::from_value(field("updates")?).map_err(parse)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,95 @@
+//! SAC through the trainer on a real env: losses are logged, checkpoints round-trip.
+
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
+use deer::trainer::{self, TrainOptions};
+use deer::{ActMode, AgentContext, AgentSpec, BoxSpace, InfoState, RunSpec};
+
+const SPEC: &str = r#"
+seed = 3
+[env]
+type = "pendulum"
+[delay]
+type = "constant"
+delay = 2
+[encoder]
+type = "augmented"
+[agent]
+type = "sac"
+hidden = [16, 16]
+batch_size = 32
+learning_starts = 64
+[train]
+total_steps = 200
+warmup_steps = 64
+log_every = 50
+[eval]
+every = 200
+episodes = 1
+"#;
+
+#[test]
+fn sacas_trains_through_the_trainer_and_logs_its_losses() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(SPEC, "sac.toml").unwrap();
+    let options = TrainOptions {
+        runs_dir: dir.path().to_path_buf(),
+        progress: false,
+        stop: None,
+    };
+    let outcome = trainer::train(&spec, &options).unwrap();
+    let metrics = std::fs::read_to_string(outcome.run_dir.join("metrics.csv")).unwrap();
+    for key in ["losses/qf1", "losses/actor", "losses/alpha"] {
+        assert!(metrics.contains(key), "{key} missing");
+    }
+    assert!(
+        outcome
+            .run_dir
+            .join("checkpoint/actor.safetensors")
+            .is_file()
+    );
+}
+
+#[test]
+fn a_saved_agent_acts_the_same_after_loading() {
+    let spec: Box<dyn AgentSpec> =
+        toml::from_str("type = \"sac\"\nhidden = [8]\nlearning_starts = 1").unwrap();
+    let space = BoxSpace::uniform(-1.0, 1.0, 2).unwrap();
+    let mut a = spec
+        .build(&AgentContext::new(3, space.clone(), 0, 1))
+        .unwrap();
+    let mut b = spec.build(&AgentContext::new(3, space, 0, 2)).unwrap();
+    let info = InfoState {
+        state: vec![0.0; 3],
+        actions: vec![],
+        action_dim: 2,
+        time: 0,
+        state_time: 0,
+    };
+    let obs = [0.3f32, -0.2, 0.9];
+    let before = a.act(&obs, &info, ActMode::Deterministic).unwrap();
+    assert_ne!(before, b.act(&obs, &info, ActMode::Deterministic).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    a.save(dir.path()).unwrap();
+    b.load(dir.path()).unwrap();
+    assert_eq!(before, b.act(&obs, &info, ActMode::Deterministic).unwrap());
+    assert!(b.load(&dir.path().join("nowhere")).is_err());
+}
+
+#[test]
+fn bad_sac_fields_are_spec_errors() {
+    for bad in [
+        "hidden = []",
+        "gamma = 1.5",
+        "policy_frequency = 0",
+        "q_lr = -1.0",
+    ] {
+        let spec: Box<dyn AgentSpec> = toml::from_str(&format!("type = \"sac\"\n{bad}")).unwrap();
+        let space = BoxSpace::uniform(-1.0, 1.0, 1).unwrap();
+        let err = spec
+            .build(&AgentContext::new(3, space, 0, 0))
+            .err()
+            .unwrap();
+        assert!(err.is_usage(), "{bad}: {err}");
+    }
+}
