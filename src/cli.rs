@@ -102,6 +102,16 @@ enum BenchCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// One SAC update (batch 256, hidden 256x256, HalfCheetah shapes), deer vs PyTorch
+    /// (scripts/bench_sac_update.py), with 1 and 2 threads.
+    SacUpdate {
+        /// Timed pairs of updates per engine and thread count (the median is reported).
+        #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        repeats: u64,
+        /// A Python with `torch` installed, for the reference (deer's venv has none).
+        #[arg(long, env = "DEER_TORCH_PYTHON", default_value = "python3")]
+        torch_python: String,
+    },
 }
 
 /// Runs the command line and returns its exit code: 0 on success, 2 for usage errors
@@ -144,6 +154,13 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
                     seed,
                 },
         } => env_tools::bench_env(steps, repeats, seed).map(|()| ExitCode::SUCCESS),
+        Command::Bench {
+            command:
+                BenchCommand::SacUpdate {
+                    repeats,
+                    torch_python,
+                },
+        } => crate::bench_sac::sac_update(repeats, &torch_python).map(|()| ExitCode::SUCCESS),
     }
 }
 

@@ -5,6 +5,7 @@
 //! the built-in plugins in [`envs`], [`encoders`] and [`algos`], and the `deer` command
 //! line in [`cli`], which a plugin crate can reuse as its own binary.
 
+mod bench_sac;
 pub mod cli;
 mod env_tools;
 mod logger;

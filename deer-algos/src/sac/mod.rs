@@ -6,6 +6,7 @@
 //! `learning_starts`. A truncated episode bootstraps from its last observation; a terminated
 //! one does not. SACAS is this agent over the `augmented` encoder: just a spec.
 
+pub mod bench;
 pub mod networks;
 pub mod update;
 

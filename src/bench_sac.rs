@@ -1,0 +1,73 @@
+//! `deer bench sac-update`: deer's SAC update against PyTorch's, 1 and 2 threads.
+
+use std::process::Command;
+
+use crate::algos::sac::bench::{UpdateShapes, update_micros};
+use crate::{Error, Result};
+
+/// The PyTorch reference (`scripts/bench_sac_update.py`), embedded.
+const TORCH_SCRIPT: &str = include_str!("../scripts/bench_sac_update.py");
+
+/// PyTorch's median µs per update with `threads` threads, run by `python`.
+fn torch_micros(python: &str, shapes: UpdateShapes, threads: usize, repeats: usize) -> Result<f64> {
+    let scratch = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
+    let output = Command::new(python)
+        .current_dir(scratch.path())
+        .args(["-I", "-c", TORCH_SCRIPT])
+        .args(["--threads", &threads.to_string(), "--repeats", &repeats.to_string()])
+        .args(["--obs", &shapes.obs.to_string(), "--act", &shapes.act.to_string()])
+        .args(["--hidden", &shapes.hidden.to_string(), "--batch", &shapes.batch.to_string()])
+        .output()
+        .map_err(|e| Error::Other(format!("cannot run {python}: {e}")))?;
+    if !output.status.success() {
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let last = stderr.lines().last().unwrap_or("no message");
+        return Err(Error::Other(format!("{python}: {last}")));
+    }
+    let line = String::from_utf8_lossy(&output.stdout);
+    let value: serde_json::Value = serde_json::from_str(line.trim())
+        .map_err(|e| Error::Other(format!("the PyTorch script printed {line:?}: {e}")))?;
+    value["median_us"]
+        .as_f64()
+        .ok_or_else(|| Error::Other(format!("the PyTorch script printed no median: {line}")))
+}
+
+/// Prints both engines' medians, the ratio and GFLOP/s, at 1 and 2 threads; each thread
+/// count runs deer and PyTorch back to back. Without PyTorch, deer's numbers alone.
+pub fn sac_update(repeats: u64, torch_python: &str) -> Result<()> {
+    let repeats = usize::try_from(repeats).map_err(|e| Error::spec(e.to_string()))?;
+    let shapes = UpdateShapes::default();
+    let gflop = shapes.flops_per_update() / 1e9;
+    crate::cli::print_lines([
+        format!(
+            "SAC update, obs {} act {} hidden {}x{} batch {}: median µs per update of {repeats} \
+             pairs ({gflop:.3} GFLOP of matmul per update)",
+            shapes.obs, shapes.act, shapes.hidden, shapes.hidden, shapes.batch
+        ),
+        format!(
+            "{:<8} {:>12} {:>12} {:>16} {:>12} {:>12}",
+            "threads", "deer µs", "PyTorch µs", "PyTorch/deer", "deer GF/s", "torch GF/s"
+        ),
+    ])?;
+    for threads in [1, 2] {
+        let ours = update_micros(shapes, threads, repeats)?;
+        let line = match torch_micros(torch_python, shapes, threads, repeats) {
+            Ok(theirs) => format!(
+                "{threads:<8} {ours:>12.0} {theirs:>12.0} {:>15.2}x {:>12.1} {:>12.1}",
+                theirs / ours,
+                gflop / (ours * 1e-6),
+                gflop / (theirs * 1e-6)
+            ),
+            Err(e) => format!(
+                "{threads:<8} {ours:>12.0} {:>12} {:>16} {:>12.1} {:>12}   (PyTorch unavailable: {e}; \
+                 pass --torch-python with a python that has torch)",
+                "-",
+                "-",
+                gflop / (ours * 1e-6),
+                "-"
+            ),
+        };
+        crate::cli::print_lines([line])?;
+    }
+    Ok(())
+}
