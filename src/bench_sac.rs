@@ -14,9 +14,24 @@ fn torch_micros(python: &str, shapes: UpdateShapes, threads: usize, repeats: usi
     let output = Command::new(python)
         .current_dir(scratch.path())
         .args(["-I", "-c", TORCH_SCRIPT])
-        .args(["--threads", &threads.to_string(), "--repeats", &repeats.to_string()])
-        .args(["--obs", &shapes.obs.to_string(), "--act", &shapes.act.to_string()])
-        .args(["--hidden", &shapes.hidden.to_string(), "--batch", &shapes.batch.to_string()])
+        .args([
+            "--threads",
+            &threads.to_string(),
+            "--repeats",
+            &repeats.to_string(),
+        ])
+        .args([
+            "--obs",
+            &shapes.obs.to_string(),
+            "--act",
+            &shapes.act.to_string(),
+        ])
+        .args([
+            "--hidden",
+            &shapes.hidden.to_string(),
+            "--batch",
+            &shapes.batch.to_string(),
+        ])
         .output()
         .map_err(|e| Error::Other(format!("cannot run {python}: {e}")))?;
     if !output.status.success() {

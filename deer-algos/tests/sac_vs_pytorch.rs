@@ -238,4 +238,19 @@ fn one_full_update_matches_pytorch() {
     named.extend(layers("mean", &actor.mean));
     named.extend(layers("log_std", &actor.log_std));
     compare_layers(&data, "expected.actor_after", named, read);
+
+    // The actor step used a frozen copy of the critics: the critics themselves must still
+    // learn (burn can freeze the original along with a copy).
+    let (qf1, qf2) = critic_losses(
+        &sac,
+        &data.batch(),
+        data.matrix("noise_next", &plain_device()),
+    );
+    let grads = (qf1 + qf2).backward();
+    for (name, layer) in critic_layers(&mut sac) {
+        assert!(
+            layer.weight.val().grad(&grads).is_some(),
+            "{name}.weight has no gradient"
+        );
+    }
 }

@@ -87,7 +87,8 @@ pub fn update_micros(shapes: UpdateShapes, threads: usize, repeats: usize) -> Re
 /// `n` random transitions into `sac`'s buffer.
 fn fill(sac: &mut Sac, shapes: UpdateShapes, n: usize) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut random = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let mut random =
+        |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
     let info = InfoState {
         state: Vec::new(),
         actions: Vec::new(),

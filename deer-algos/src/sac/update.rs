@@ -125,11 +125,16 @@ pub fn critic_losses(
 }
 
 /// The actor's loss on `obs` with noise `eps`: `mean(α log π(a|s) - min Q(s, a))`.
+///
+/// The critics enter through a copy whose parameters do not require gradients: the
+/// gradient flows through them to the action, but their weight gradients (which the actor
+/// step would drop) are never computed.
 pub fn actor_loss(sac: &Sac, obs: Tensor<2>, eps: Tensor<2>) -> Tensor<1> {
     let (scale, bias) = sac.bounds(&obs.device());
     let alpha = sac.alpha() as f32;
     let pi = sac.actor.sample(obs.clone(), eps, &scale, &bias);
-    let (q1_pi, q2_pi) = sac.critic.forward(obs, pi.action);
+    let frozen = sac.critic.clone().no_grad();
+    let (q1_pi, q2_pi) = frozen.forward(obs, pi.action);
     (pi.log_prob.mul_scalar(alpha) - q1_pi.min_pair(q2_pi)).mean()
 }
 
