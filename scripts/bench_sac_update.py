@@ -3,7 +3,9 @@
 The same networks, shapes and update as deer's `sac` agent (scripts/sac_reference.py checks
 the numerics): each timed unit is two consecutive updates (one without and one with the
 policy_frequency = 2 actor steps and alpha tuning), on minibatches drawn from a filled
-replay buffer. Prints one JSON line with the per-update median in microseconds.
+replay buffer. As in deer, the actor step does not compute the critics' weight gradients
+(their parameters stop requiring grad around it; CleanRL computes and drops them), so both
+engines do the same arithmetic. Prints one JSON line with the per-update median in µs.
 """
 
 import argparse
@@ -65,7 +67,8 @@ def main():
     qf1_t, qf2_t = Q(obs, act, args.hidden), Q(obs, act, args.hidden)
     qf1_t.load_state_dict(qf1.state_dict())
     qf2_t.load_state_dict(qf2.state_dict())
-    q_opt = torch.optim.Adam(list(qf1.parameters()) + list(qf2.parameters()), lr=1e-3)
+    critic_params = list(qf1.parameters()) + list(qf2.parameters())
+    q_opt = torch.optim.Adam(critic_params, lr=1e-3)
     a_opt = torch.optim.Adam(actor.parameters(), lr=3e-4)
     log_alpha = torch.zeros(1, requires_grad=True)
     alpha_opt = torch.optim.Adam([log_alpha], lr=1e-3)
@@ -90,6 +93,8 @@ def main():
         loss.backward()
         q_opt.step()
         if step % 2 == 0:
+            for p_ in critic_params:
+                p_.requires_grad_(False)
             for _ in range(2):
                 pi, lp = actor.sample(o)
                 actor_loss = (alpha * lp - torch.min(qf1(o, pi), qf2(o, pi))).mean()
@@ -103,6 +108,8 @@ def main():
                 alpha_loss.backward()
                 alpha_opt.step()
                 alpha = log_alpha.exp().item()
+            for p_ in critic_params:
+                p_.requires_grad_(True)
         with torch.no_grad():
             for net, tgt in ((qf1, qf1_t), (qf2, qf2_t)):
                 for p_, tp in zip(net.parameters(), tgt.parameters()):

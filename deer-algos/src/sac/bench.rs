@@ -34,9 +34,10 @@ impl Default for UpdateShapes {
 }
 
 impl UpdateShapes {
-    /// Matrix-multiply FLOPs of two consecutive updates (one with the two actor steps of
-    /// `policy_frequency = 2`), counting `2·m·k·n` per product and a backward pass as twice
-    /// its forward (input and weight gradients), as PyTorch computes them.
+    /// Matrix-multiply FLOPs per update, averaged over two consecutive updates (one with the
+    /// two actor steps of `policy_frequency = 2`): `2·m·k·n` per product, a backward pass
+    /// twice its forward (input and weight gradients), except through the critics in the
+    /// actor step, where only the input gradient is computed.
     pub fn flops_per_update(&self) -> f64 {
         let b = self.batch as f64;
         let (o, a, h) = (self.obs as f64, self.act as f64, self.hidden as f64);
@@ -44,8 +45,8 @@ impl UpdateShapes {
         let critic = 2.0 * b * ((o + a) * h + h * h + h);
         // Critic step: target actor and two target critics forward, two critics fwd + bwd.
         let critic_step = actor + 2.0 * critic + 2.0 * 3.0 * critic;
-        // Actor step: actor fwd + bwd, two critics fwd + bwd, α's actor forward.
-        let actor_step = 3.0 * actor + 2.0 * 3.0 * critic + actor;
+        // Actor step: actor fwd + bwd, two critics fwd + input-gradient bwd, α's actor forward.
+        let actor_step = 3.0 * actor + 2.0 * 2.0 * critic + actor;
         (2.0 * critic_step + 2.0 * actor_step) / 2.0
     }
 }
@@ -80,7 +81,10 @@ pub fn update_micros(shapes: UpdateShapes, threads: usize, repeats: usize) -> Re
             times.push(start.elapsed().as_secs_f64() * 1e6 / 2.0);
         }
         times.sort_by(f64::total_cmp);
-        Ok(times[times.len() / 2])
+        times
+            .get(times.len() / 2)
+            .copied()
+            .ok_or_else(|| Error::spec("sac-update: repeats must be at least 1"))
     })
 }
 

@@ -52,8 +52,8 @@ pub struct SacSpec {
     pub policy_frequency: usize,
     /// Target update every this many updates (CleanRL: 1).
     pub target_network_frequency: usize,
-    /// The entropy coefficient α when `autotune` is off, and its start otherwise... CleanRL
-    /// starts the tuned α at 1 (`log α = 0`); the fixed α default is 0.2.
+    /// The entropy coefficient α when `autotune` is off (CleanRL: 0.2). With `autotune`, α
+    /// starts at 1 (`log α = 0`), as in CleanRL, and this field is unused.
     pub alpha: f64,
     /// Tune α towards the target entropy `-|A|` (CleanRL: true).
     pub autotune: bool,
@@ -117,7 +117,6 @@ impl SacSpec {
 #[typetag::serde(name = "sac")]
 impl AgentSpec for SacSpec {
     fn build(&self, ctx: &AgentContext) -> Result<Box<dyn deer_core::Agent>> {
-        self.validate()?;
         Ok(Box::new(Sac::new(self.clone(), ctx)?))
     }
 }
@@ -150,6 +149,8 @@ pub struct Sac {
     batch: Batch,
     rng: ChaCha8Rng,
     updates: u64,
+    /// The last actor and α losses (logged with every update, as CleanRL logs its last).
+    last_actor_losses: Option<(f32, Option<f32>)>,
 }
 
 impl std::fmt::Debug for Sac {
@@ -164,6 +165,7 @@ impl std::fmt::Debug for Sac {
 impl Sac {
     /// A fresh agent for `ctx`, initialised from its seed.
     pub fn new(spec: SacSpec, ctx: &AgentContext) -> Result<Self> {
+        spec.validate()?;
         let obs_dim = ctx.obs_dim;
         let space = &ctx.action_space;
         let action_dim = space.dim();
@@ -210,6 +212,7 @@ impl Sac {
             batch: Batch::default(),
             rng,
             updates: 0,
+            last_actor_losses: None,
             obs_dim,
             action_dim,
             spec,
@@ -224,6 +227,11 @@ impl Sac {
     /// The critics (on the training device).
     pub fn critic_mut(&mut self) -> &mut TwinCritic {
         &mut self.critic
+    }
+
+    /// The target critics.
+    pub fn target(&self) -> &TwinCritic {
+        &self.target
     }
 
     /// Makes the acting copy and the targets equal to the actor and the critics (after their

@@ -57,10 +57,13 @@ pub(super) fn update(sac: &mut Sac) -> Result<Metrics> {
         ("losses/alpha".to_string(), sac.alpha()),
     ];
     if let Some(actor) = losses.actor {
-        metrics.push(("losses/actor".to_string(), f64::from(actor)));
+        sac.last_actor_losses = Some((actor, losses.alpha));
     }
-    if let Some(alpha) = losses.alpha {
-        metrics.push(("losses/alpha_loss".to_string(), f64::from(alpha)));
+    if let Some((actor, alpha)) = sac.last_actor_losses {
+        metrics.push(("losses/actor".to_string(), f64::from(actor)));
+        if let Some(alpha) = alpha {
+            metrics.push(("losses/alpha_loss".to_string(), f64::from(alpha)));
+        }
     }
     Ok(metrics)
 }
@@ -80,6 +83,8 @@ impl Noise {
         let plain = plain_device();
         let train = train_device();
         let next = sac.noise(n, &plain);
+        // `update_on` counts this update first: the actor steps on every
+        // `policy_frequency`-th update, as CleanRL's `global_step % policy_frequency == 0`.
         let actor_steps = if (sac.updates + 1) % sac.spec.policy_frequency as u64 == 0 {
             (0..sac.spec.policy_frequency)
                 .map(|_| (sac.noise(n, &train), sac.noise(n, &plain)))

@@ -69,8 +69,8 @@ impl Mlp {
         })
     }
 
-    /// The hidden features (all layers but the last, with their ReLUs) and the last layer,
-    /// for networks with several heads on one trunk.
+    /// Every layer, each followed by a ReLU: the trunk of a network with several heads
+    /// (the heads are other `Mlp`s).
     pub fn trunk(&self, x: Tensor<2>) -> Tensor<2> {
         self.layers.iter().fold(x, |x, layer| {
             burn::tensor::activation::relu(layer.forward(x))
