@@ -4,22 +4,14 @@
 #![cfg(all(feature = "mujoco", feature = "python"))]
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn deer(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deer"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap()
-}
+use std::process::Output;
+
+use common::{deer, stderr, stdout};
 
 fn text(out: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    (stdout(out), stderr(out))
 }
 
 #[test]
