@@ -39,6 +39,31 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Stop (at the end of the episode then running, with a checkpoint to resume
+        /// from) after this many steps.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        stop_after: Option<u64>,
+        /// Worker threads for the networks' arithmetic (default: one per core).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        threads: Option<u64>,
+    },
+    /// Continue a stopped run (Ctrl-C, --stop-after, a crash) from its checkpoint, exactly as
+    /// if it had not stopped, in its own folder.
+    Resume {
+        /// The run's folder, e.g. `runs/pendulum__sac__constant4__s1`.
+        run_dir: PathBuf,
+        /// Train to this many steps in all instead of the spec's `total_steps`.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        total_steps: Option<u64>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+        /// Stop again (at an episode end) after this many more steps.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        stop_after: Option<u64>,
+        /// Worker threads for the networks' arithmetic (default: one per core).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        threads: Option<u64>,
     },
     /// Validate a run spec: parse it and build every component, without running.
     Check {
@@ -137,7 +162,22 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
             spec,
             runs_dir,
             quiet,
-        } => run(spec.as_deref(), runs_dir, quiet),
+            stop_after,
+            threads,
+        } => {
+            set_threads(threads)?;
+            run(spec.as_deref(), runs_dir, quiet, stop_after)
+        }
+        Command::Resume {
+            run_dir,
+            total_steps,
+            quiet,
+            stop_after,
+            threads,
+        } => {
+            set_threads(threads)?;
+            resume(&run_dir, total_steps, quiet, stop_after)
+        }
         Command::Check { spec } => check(&spec).map(|()| ExitCode::SUCCESS),
         Command::List => list().map(|()| ExitCode::SUCCESS),
         Command::DelayTrace { spec, steps, seed } => {
@@ -178,8 +218,13 @@ fn load(spec: Option<&Path>) -> crate::Result<RunSpec> {
     }
 }
 
-/// Trains; exits 130 (as after SIGINT) when Ctrl-C stopped the run early.
-fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Result<ExitCode> {
+/// Trains; exits 130 (as after SIGINT) when the run stopped early.
+fn run(
+    spec_path: Option<&Path>,
+    runs_dir: PathBuf,
+    quiet: bool,
+    stop_after: Option<u64>,
+) -> crate::Result<ExitCode> {
     let spec = load(spec_path)?;
     if runs_dir.exists() && !runs_dir.is_dir() {
         return Err(Error::spec(format!(
@@ -190,15 +235,47 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
     if spec_path.is_none() && !quiet {
         to_stderr("deer: no spec given, running the embedded default demo (configs/default.toml)");
     }
-    let outcome = trainer::train(
-        &spec,
-        &TrainOptions {
-            runs_dir,
-            progress: !quiet,
-            stop: Some(stop_on_ctrl_c()),
-        },
-    )
-    .map_err(|e| e.with_origin(&origin(spec_path)))?;
+    let outcome = trainer::train(&spec, &train_options(runs_dir, quiet, stop_after))
+        .map_err(|e| e.with_origin(&origin(spec_path)))?;
+    report(&outcome, spec.train.total_steps)
+}
+
+/// Continues a stopped run; exits as [`run`] does.
+fn resume(
+    run_dir: &Path,
+    total_steps: Option<u64>,
+    quiet: bool,
+    stop_after: Option<u64>,
+) -> crate::Result<ExitCode> {
+    let options = train_options(PathBuf::new(), quiet, stop_after);
+    let outcome = trainer::resume(run_dir, &options, total_steps)?;
+    let total = RunSpec::from_file(&outcome.run_dir.join("spec.toml"))?
+        .train
+        .total_steps;
+    report(&outcome, total)
+}
+
+/// Sizes the global thread pool the networks' arithmetic runs on (rayon's default, one
+/// thread per core, when `threads` is `None`).
+fn set_threads(threads: Option<u64>) -> crate::Result<()> {
+    let Some(n) = threads else { return Ok(()) };
+    let n = usize::try_from(n).map_err(|e| Error::spec(format!("--threads {n}: {e}")))?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .map_err(|e| Error::Other(format!("--threads {n}: {e}")))
+}
+
+fn train_options(runs_dir: PathBuf, quiet: bool, stop_after: Option<u64>) -> TrainOptions {
+    let mut options = TrainOptions::new(runs_dir);
+    options.progress = !quiet;
+    options.stop = Some(stop_on_ctrl_c());
+    options.stop_after = stop_after;
+    options
+}
+
+/// Prints where the run is and how it ended; 130 when it stopped early.
+fn report(outcome: &trainer::RunOutcome, total_steps: u64) -> crate::Result<ExitCode> {
     let s = &outcome.summary;
     let mut lines = vec![
         format!("run folder: {}", outcome.run_dir.display()),
@@ -218,8 +295,9 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
     let interrupted = s.status == RunStatus::Interrupted;
     if interrupted {
         lines.push(format!(
-            "interrupted after {} of {} steps; the checkpoint holds the agent at that step",
-            s.steps, spec.train.total_steps
+            "stopped after {} of {total_steps} steps; continue with: deer resume {}",
+            s.steps,
+            outcome.run_dir.display()
         ));
     }
     print_lines(lines)?;
@@ -230,8 +308,9 @@ fn run(spec_path: Option<&Path>, runs_dir: PathBuf, quiet: bool) -> crate::Resul
     })
 }
 
-/// A flag that the first Ctrl-C sets (the run then stops cleanly after its current step,
-/// saving its checkpoint and summary); a second Ctrl-C exits at once with code 130.
+/// A flag that the first Ctrl-C sets (the run then stops cleanly at the end of its
+/// episode, saving its checkpoint and summary); a second Ctrl-C exits at once with code 130
+/// (the run can then be resumed from its previous checkpoint).
 fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
@@ -239,7 +318,10 @@ fn stop_on_ctrl_c() -> Arc<AtomicBool> {
         if flag.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        to_stderr("\ninterrupt: finishing the current step (Ctrl-C again to quit at once)");
+        to_stderr(
+            "\ninterrupt: finishing the current episode to save a checkpoint \
+             (Ctrl-C again to quit at once; `deer resume` then starts from the last checkpoint)",
+        );
     });
     if let Err(e) = installed {
         to_stderr(&format!(

@@ -256,3 +256,37 @@ fn delay_trace_reads_bare_tables_and_run_specs() {
         "{err}"
     );
 }
+
+#[test]
+fn a_run_stopped_with_stop_after_resumes_to_the_same_numbers() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = root.join("configs/pendulum-random-dropping.toml");
+    let spec = spec.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let whole = run_metrics(spec, dir.path());
+    let args = ["run", spec, "--runs-dir", "chunked", "--quiet"];
+    let out = deer(
+        &[&args[..], &["--stop-after", "250", "--threads", "1"]].concat(),
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    let text = stdout(&out);
+    let resume_line = text
+        .lines()
+        .find(|l| l.contains("continue with: deer resume "))
+        .unwrap_or_else(|| panic!("no resume hint in:\n{text}"));
+    let run_dir = resume_line.rsplit(' ').next().unwrap();
+    let out = deer(&["resume", run_dir, "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(dir.path().join(run_dir).join("metrics.csv")).unwrap();
+    let resumed: Vec<String> = csv
+        .lines()
+        .filter(|l| !l.contains(",time/"))
+        .map(str::to_string)
+        .collect();
+    assert_eq!(resumed, whole);
+    // Nothing left to do: a usage error, exit 2, saying how to train longer.
+    let out = deer(&["resume", run_dir], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("train longer"), "{}", stderr(&out));
+}

@@ -1,4 +1,5 @@
-//! SAC through the trainer on a real env: losses are logged, checkpoints round-trip.
+//! SAC through the trainer on a real env: losses are logged, checkpoints round-trip, and a
+//! stopped run resumed equals the run never stopped.
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
@@ -32,11 +33,7 @@ episodes = 1
 fn sacas_trains_through_the_trainer_and_logs_its_losses() {
     let dir = tempfile::tempdir().unwrap();
     let spec = RunSpec::from_toml_str(SPEC, "sac.toml").unwrap();
-    let options = TrainOptions {
-        runs_dir: dir.path().to_path_buf(),
-        progress: false,
-        stop: None,
-    };
+    let options = TrainOptions::new(dir.path());
     let outcome = trainer::train(&spec, &options).unwrap();
     let metrics = std::fs::read_to_string(outcome.run_dir.join("metrics.csv")).unwrap();
     for key in ["losses/qf1", "losses/actor", "losses/alpha"] {
@@ -48,6 +45,41 @@ fn sacas_trains_through_the_trainer_and_logs_its_losses() {
             .join("checkpoint/actor.safetensors")
             .is_file()
     );
+}
+
+/// `metrics.csv` without the timing rows, which differ between any two runs.
+fn metrics_without_timings(run_dir: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(run_dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.contains("time/sps"))
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn a_stopped_sac_run_resumed_equals_the_run_never_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = RunSpec::from_toml_str(SPEC, "sac.toml").unwrap();
+    spec.train.total_steps = 500;
+    spec.train.log_every = 10;
+    let whole = trainer::train(&spec, &TrainOptions::new(dir.path().join("whole"))).unwrap();
+    let mut chunked = TrainOptions::new(dir.path().join("chunked"));
+    chunked.stop_after = Some(150);
+    let first = trainer::train(&spec, &chunked).unwrap();
+    // Pendulum's 200-step episodes less the 2 fill steps: the first ends at step 198.
+    assert_eq!(first.summary.steps, 198);
+    let resumed = trainer::resume(&first.run_dir, &TrainOptions::new(dir.path()), None).unwrap();
+    assert_eq!(resumed.summary.steps, 500);
+    assert_eq!(resumed.summary.evals, whole.summary.evals);
+    let (got, want) = (
+        metrics_without_timings(&resumed.run_dir),
+        metrics_without_timings(&whole.run_dir),
+    );
+    // Every loss after the resume, bit for bit: weights, Adam moments, α, the replay buffer
+    // and the RNG all came back.
+    assert!(got.iter().filter(|l| l.starts_with("490,losses/")).count() >= 3);
+    assert_eq!(got, want);
 }
 
 #[test]

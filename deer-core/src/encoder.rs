@@ -1,5 +1,7 @@
 //! The [`Encoder`] trait: information state in, fixed-length feature vector out.
 
+use std::path::Path;
+
 use crate::error::Result;
 use crate::info_state::InfoState;
 use crate::space::BoxSpace;
@@ -16,6 +18,21 @@ pub trait Encoder: Send {
 
     /// Encodes one information state.
     fn encode(&mut self, info: &InfoState) -> Result<Vec<f32>>;
+
+    /// Writes what a resumed run needs of this encoder (e.g. weights that change during
+    /// training) into the folder `dir`, which exists. The default writes nothing: right for
+    /// an encoder whose output depends on its spec alone. An encoder that learns or loads
+    /// state must override this and [`Encoder::load`].
+    fn save(&self, dir: &Path) -> Result<()> {
+        let _ = dir;
+        Ok(())
+    }
+
+    /// Restores what [`Encoder::save`] wrote into `dir`. The default reads nothing.
+    fn load(&mut self, dir: &Path) -> Result<()> {
+        let _ = dir;
+        Ok(())
+    }
 }
 
 /// What an encoder is built for.

@@ -6,6 +6,9 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
+/// The first line of every metrics file.
+const HEADER: &str = "step,metric,value";
+
 /// Appends scalars to a CSV file in long format (`step,metric,value`), so new metric
 /// names never change the header; pivot on `metric` to plot.
 pub struct MetricsWriter {
@@ -25,8 +28,51 @@ impl MetricsWriter {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
         };
-        writer.write_line(format_args!("step,metric,value"))?;
+        writer.write_line(format_args!("{HEADER}"))?;
         Ok(writer)
+    }
+
+    /// Reopens the `path` of a run being resumed after `step`: rows logged after `step`
+    /// (by a run that died before its next checkpoint) are dropped, atomically, so the file
+    /// reads as if the run had never stopped; new rows are appended.
+    pub fn resume(path: &Path, step: u64) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut lines = text.lines();
+        if lines.next() != Some(HEADER) {
+            return Err(Error::Other(format!(
+                "{}: not a deer metrics file (its first line is not `{HEADER}`)",
+                path.display()
+            )));
+        }
+        let mut kept = format!("{HEADER}\n");
+        for (number, line) in lines.enumerate() {
+            let row_step = line
+                .split(',')
+                .next()
+                .and_then(|s| s.parse::<u64>().ok())
+                .ok_or_else(|| {
+                    Error::Other(format!(
+                        "{}:{}: a row without a step: `{line}`",
+                        path.display(),
+                        number + 2
+                    ))
+                })?;
+            if row_step <= step {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+        if kept.len() != text.len() {
+            crate::run_dir::RunDir::write_atomic(path, kept.as_bytes())?;
+        }
+        let file = File::options()
+            .append(true)
+            .open(path)
+            .map_err(|e| Error::io(path, e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            out: BufWriter::new(file),
+        })
     }
 
     fn write_line(&mut self, line: std::fmt::Arguments<'_>) -> Result<()> {
@@ -41,5 +87,29 @@ impl MetricsWriter {
     /// Writes buffered rows to disk.
     pub fn flush(&mut self) -> Result<()> {
         self.out.flush().map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resuming_drops_the_rows_after_the_checkpoint_and_appends() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("metrics.csv");
+        let mut w = MetricsWriter::create(&path).unwrap();
+        for step in [1, 2, 3, 4] {
+            w.log(step, "x", step as f64).unwrap();
+        }
+        w.flush().unwrap();
+        drop(w);
+        let mut w = MetricsWriter::resume(&path, 2).unwrap();
+        w.log(3, "y", 0.5).unwrap();
+        w.flush().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, "step,metric,value\n1,x,1\n2,x,2\n3,y,0.5\n");
+        std::fs::write(&path, "something else\n").unwrap();
+        assert!(MetricsWriter::resume(&path, 2).is_err());
     }
 }

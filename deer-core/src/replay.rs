@@ -1,8 +1,15 @@
 //! [`ReplayBuffer`]: a fixed-capacity ring of transitions for off-policy agents.
 
+use std::collections::HashMap;
+use std::path::Path;
+
 use rand::Rng;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::error::{Error, Result};
+
+/// The `format` metadata value of a saved buffer.
+const FORMAT: &str = "deer-replay-v1";
 
 /// A ring buffer of `(obs, action, reward, next_obs, terminated, truncated)`.
 ///
@@ -156,6 +163,155 @@ impl ReplayBuffer {
     }
 }
 
+impl ReplayBuffer {
+    /// Writes the stored transitions and the ring position to `path` (safetensors: `obs`,
+    /// `next_obs`, `actions`, `rewards` as f32, `terminated`, `truncated` as u8, the
+    /// sizes in the metadata), so that [`ReplayBuffer::load`] gives back this buffer.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let (n, o, a) = (self.len, self.obs_dim, self.action_dim);
+        let f32_bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let bool_bytes = |v: &[bool]| v.iter().map(|&b| u8::from(b)).collect::<Vec<u8>>();
+        let columns = [
+            ("obs", Dtype::F32, vec![n, o], f32_bytes(&self.obs[..n * o])),
+            (
+                "next_obs",
+                Dtype::F32,
+                vec![n, o],
+                f32_bytes(&self.next_obs[..n * o]),
+            ),
+            (
+                "actions",
+                Dtype::F32,
+                vec![n, a],
+                f32_bytes(&self.actions[..n * a]),
+            ),
+            (
+                "rewards",
+                Dtype::F32,
+                vec![n],
+                f32_bytes(&self.rewards[..n]),
+            ),
+            (
+                "terminated",
+                Dtype::U8,
+                vec![n],
+                bool_bytes(&self.terminated[..n]),
+            ),
+            (
+                "truncated",
+                Dtype::U8,
+                vec![n],
+                bool_bytes(&self.truncated[..n]),
+            ),
+        ];
+        let mut views = Vec::with_capacity(columns.len());
+        for (name, dtype, shape, bytes) in &columns {
+            let view = TensorView::new(*dtype, shape.clone(), bytes)
+                .map_err(|e| Error::Other(format!("replay buffer column `{name}`: {e}")))?;
+            views.push((*name, view));
+        }
+        let metadata = HashMap::from([
+            ("format".to_string(), FORMAT.to_string()),
+            ("capacity".to_string(), self.capacity.to_string()),
+            ("next".to_string(), self.next.to_string()),
+            ("obs_dim".to_string(), o.to_string()),
+            ("action_dim".to_string(), a.to_string()),
+        ]);
+        let bytes = safetensors::serialize(views, Some(metadata))
+            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+        std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+    }
+
+    /// Reads a buffer [`ReplayBuffer::save`] wrote. A file that is not one, or whose sizes
+    /// disagree with `obs_dim`/`action_dim`, is an error naming the file.
+    pub fn load(path: &Path, obs_dim: usize, action_dim: usize) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let corrupt = |what: String| {
+            Error::Other(format!(
+                "{}: not a replay buffer deer can read ({what})",
+                path.display()
+            ))
+        };
+        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let tensors = SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        if meta.get("format").map(String::as_str) != Some(FORMAT) {
+            return Err(corrupt(format!("no `format = {FORMAT}` metadata")));
+        }
+        let number = |key: &str| -> Result<usize> {
+            meta.get(key)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| corrupt(format!("metadata `{key}` missing or not a number")))
+        };
+        let (capacity, next) = (number("capacity")?, number("next")?);
+        if number("obs_dim")? != obs_dim || number("action_dim")? != action_dim {
+            return Err(corrupt(format!(
+                "it holds {}-d observations and {}-d actions, the agent has {obs_dim} and {action_dim}",
+                number("obs_dim")?,
+                number("action_dim")?
+            )));
+        }
+        let mut buffer = Self::new(capacity, obs_dim, action_dim)?;
+        // `width` is `Some(w)` for `[rows, w]` columns and `None` for `[rows]` ones.
+        let column = |name: &str, dtype: Dtype, width: Option<usize>| -> Result<Vec<u8>> {
+            let view = tensors
+                .tensor(name)
+                .map_err(|e| corrupt(format!("column `{name}`: {e}")))?;
+            let shape = view.shape();
+            let rows = shape.first().copied().unwrap_or(0);
+            let expected: Vec<usize> = std::iter::once(rows).chain(width).collect();
+            if view.dtype() != dtype || shape != expected.as_slice() || rows > capacity {
+                return Err(corrupt(format!(
+                    "column `{name}` is {:?} {shape:?}",
+                    view.dtype()
+                )));
+            }
+            Ok(view.data().to_vec())
+        };
+        let floats = |bytes: Vec<u8>| -> Vec<f32> {
+            bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()
+        };
+        let obs = floats(column("obs", Dtype::F32, Some(obs_dim))?);
+        let next_obs = floats(column("next_obs", Dtype::F32, Some(obs_dim))?);
+        let actions = floats(column("actions", Dtype::F32, Some(action_dim))?);
+        let rewards = floats(column("rewards", Dtype::F32, None)?);
+        let terminated = column("terminated", Dtype::U8, None)?;
+        let truncated = column("truncated", Dtype::U8, None)?;
+        let len = rewards.len();
+        let same_rows = obs.len() == len * obs_dim
+            && next_obs.len() == len * obs_dim
+            && actions.len() == len * action_dim
+            && terminated.len() == len
+            && truncated.len() == len;
+        let ring_ok = if len < capacity {
+            next == len
+        } else {
+            next < capacity
+        };
+        if !same_rows || !ring_ok {
+            return Err(corrupt(format!(
+                "columns of different lengths, or ring position {next} with {len} of {capacity} rows"
+            )));
+        }
+        buffer.obs[..obs.len()].copy_from_slice(&obs);
+        buffer.next_obs[..next_obs.len()].copy_from_slice(&next_obs);
+        buffer.actions[..actions.len()].copy_from_slice(&actions);
+        buffer.rewards[..len].copy_from_slice(&rewards);
+        for (dst, &src) in buffer.terminated.iter_mut().zip(&terminated) {
+            *dst = src != 0;
+        }
+        for (dst, &src) in buffer.truncated.iter_mut().zip(&truncated) {
+            *dst = src != 0;
+        }
+        buffer.len = len;
+        buffer.next = next;
+        Ok(buffer)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,6 +344,42 @@ mod tests {
             vec![2, 3, 4],
             "oldest overwritten"
         );
+    }
+
+    #[test]
+    fn a_saved_buffer_loads_back_equal_before_and_after_wrapping() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("replay.safetensors");
+        let mut buf = ReplayBuffer::new(4, 2, 1).unwrap();
+        for k in 0..6u8 {
+            let v = f32::from(k);
+            buf.push(
+                &[v, -v],
+                &[v / 2.0],
+                v * 3.0,
+                &[v + 1.0, 0.5],
+                k == 2,
+                k == 5,
+            )
+            .unwrap();
+            buf.save(&path).unwrap();
+            let back = ReplayBuffer::load(&path, 2, 1).unwrap();
+            assert_eq!(
+                format!("{back:?}"),
+                format!("{buf:?}"),
+                "after {} pushes",
+                k + 1
+            );
+        }
+        assert!(
+            ReplayBuffer::load(&path, 3, 1)
+                .unwrap_err()
+                .to_string()
+                .contains("3 and 1")
+        );
+        std::fs::write(&path, b"not safetensors").unwrap();
+        let err = ReplayBuffer::load(&path, 2, 1).unwrap_err().to_string();
+        assert!(err.contains("not a replay buffer"), "{err}");
     }
 
     #[test]

@@ -42,6 +42,19 @@ impl RunDir {
         )))
     }
 
+    /// An existing run folder (to resume it); an error if `path` is not a folder.
+    pub fn open(path: &Path) -> Result<Self> {
+        if !path.is_dir() {
+            return Err(Error::io(
+                path,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "no such run folder"),
+            ));
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+        })
+    }
+
     /// The folder.
     pub fn path(&self) -> &Path {
         &self.path
@@ -62,9 +75,16 @@ impl RunDir {
         self.path.join("summary.json")
     }
 
-    /// `checkpoint/`: the agent's last checkpoint.
+    /// `checkpoint/`: the last checkpoint (the agent's, the encoder's in `encoder/`, and the
+    /// trainer's counters in `trainer_state.json`).
     pub fn checkpoint_path(&self) -> PathBuf {
         self.path.join("checkpoint")
+    }
+
+    /// `resume/`: when the last checkpoint was taken mid-episode (at a run's last step), the
+    /// episode-boundary checkpoint before it, which [`crate::trainer::resume`] continues from.
+    pub fn resume_path(&self) -> PathBuf {
+        self.path.join("resume")
     }
 
     /// Writes `contents` to `path` atomically (a temporary file renamed over it), so a
@@ -116,7 +136,8 @@ impl EvalResult {
 pub enum RunStatus {
     /// Every step ran.
     Completed,
-    /// Stopped early on request (Ctrl-C); the checkpoint holds the agent at `steps`.
+    /// Stopped early on request (Ctrl-C, `--stop-after`) at the end of an episode; the
+    /// checkpoint holds the run at `steps`, and `deer resume` continues it.
     Interrupted,
     /// An error stopped it; `Summary::error` says which.
     Failed,

@@ -140,7 +140,9 @@ pub struct TrainSettings {
     pub warmup_steps: u64,
     /// Agent updates per env step after the warm-up.
     pub updates_per_step: u32,
-    /// Write the agent checkpoint every this many steps (0: only at the end).
+    /// Write a checkpoint (agent, encoder, counters: all `deer resume` needs) at the first
+    /// episode end on or after every this many steps (default 10 000; 0: only when stopped
+    /// and at the end). A checkpoint holds the replay buffer, so it grows with the run.
     pub checkpoint_every: u64,
     /// Log the last update's metrics every this many steps.
     pub log_every: u64,
@@ -152,7 +154,7 @@ impl Default for TrainSettings {
             total_steps: 10_000,
             warmup_steps: 1_000,
             updates_per_step: 1,
-            checkpoint_every: 0,
+            checkpoint_every: 10_000,
             log_every: 1_000,
         }
     }

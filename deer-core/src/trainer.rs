@@ -1,19 +1,29 @@
-//! The off-policy training loop.
+//! The off-policy training loop, and resuming a stopped run exactly.
 //!
 //! For each agent step: encode the information state; act (random samples of the action
 //! space during the warm-up, then with the agent's exploration policy); step the delayed
 //! env; encode the next information state; hand the transition to the agent; after the
 //! warm-up, run `updates_per_step` updates. Episodes end when the underlying env ends; evaluations run
-//! deterministic episodes on a separate env and report TRUE env returns. Everything random
-//! is seeded from the spec's seed, so the same spec and seed give the same numbers.
+//! deterministic episodes on a separate env and report TRUE env returns.
+//!
+//! # Seeds and resuming
+//! Everything random is seeded from the spec's seed, so the same spec and seed give the same
+//! numbers. Each training episode `k` starts from its own seeds (the env's reset, the delay
+//! draws and the warm-up actions, all derived from the run's seed and `k`), so at an episode
+//! boundary the run is fully described by the agent, the encoder and a few counters. That is
+//! where checkpoints are taken: at the first episode end on or after every
+//! `checkpoint_every` steps, when a stop is requested (Ctrl-C or
+//! [`TrainOptions::stop_after`]: the run finishes its episode first), and at the last step.
+//! [`resume`] continues such a checkpoint as if the run had never stopped.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent, Metrics, Transition};
 use crate::delayed_env::DelayedEnv;
@@ -28,14 +38,30 @@ use crate::run_spec::{RunComponents, RunSpec};
 
 /// Where a run writes, whether it shows progress, and how to stop it early.
 #[derive(Clone, Debug)]
+#[non_exhaustive]
 pub struct TrainOptions {
-    /// The folder run folders are created in.
+    /// The folder run folders are created in (unused by [`resume`]).
     pub runs_dir: PathBuf,
     /// Show a progress bar (or plain progress lines when not on a terminal).
     pub progress: bool,
-    /// When this flag becomes true (e.g. on Ctrl-C) the run stops after the current step,
+    /// When this flag becomes true (e.g. on Ctrl-C) the run finishes its current episode,
     /// saves its checkpoint and records itself as interrupted.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Stop as on a stop request once this many steps have run in this session (e.g. to
+    /// train in chunks on a machine with a time limit).
+    pub stop_after: Option<u64>,
+}
+
+impl TrainOptions {
+    /// Options writing under `runs_dir`, without progress output or a stop flag.
+    pub fn new(runs_dir: impl Into<PathBuf>) -> Self {
+        Self {
+            runs_dir: runs_dir.into(),
+            progress: false,
+            stop: None,
+            stop_after: None,
+        }
+    }
 }
 
 /// A finished run.
@@ -46,6 +72,29 @@ pub struct RunOutcome {
     /// What `summary.json` holds.
     pub summary: Summary,
 }
+
+/// The trainer's part of a checkpoint, `checkpoint/trainer_state.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrainerState {
+    /// Agent steps done.
+    steps: u64,
+    /// Training episodes finished.
+    episodes: u64,
+    /// Every evaluation so far.
+    evals: Vec<EvalResult>,
+    /// The last update's metrics (logged again at the next `log_every` step).
+    last_update: Metrics,
+    /// Wall-clock seconds of the sessions before.
+    wall_seconds: f64,
+    /// Whether it was taken at an episode boundary (so can be resumed exactly).
+    at_episode_end: bool,
+}
+
+/// The file the trainer's counters go in, inside the checkpoint folder.
+const TRAINER_STATE_FILE: &str = "trainer_state.json";
+/// The encoder's subfolder of the checkpoint folder.
+const ENCODER_DIR: &str = "encoder";
 
 /// Builds the spec's components, creates the run folder and trains.
 ///
@@ -58,15 +107,15 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
     let mut components = spec.build()?;
     // The first reset runs the initial fill: a delay too long for the episodes fails here,
     // before anything is written.
-    let first_info = components.env.reset(Some(derive_seed(spec.seed, "env")))?;
+    let first = start_episode(spec, &mut components.env, 0)?;
     if stop_requested(options.stop.as_deref()) {
         return Err(Error::Other("interrupted before the run started".into()));
     }
     let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
-    let mut state = LoopState::new(spec, &run_dir);
+    let state = LoopState::new(&run_dir, TrainerState::default());
     let setup = RunDir::write_atomic(&run_dir.spec_path(), resolved.as_bytes())
         .and_then(|()| MetricsWriter::create(&run_dir.metrics_path()));
-    let mut metrics = match setup {
+    let metrics = match setup {
         Ok(metrics) => metrics,
         Err(e) => {
             // Best effort: the folder says why it is empty; the setup error is what matters.
@@ -74,15 +123,112 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
             return Err(e);
         }
     };
+    drive(spec, components, first, state, metrics, options)
+}
+
+/// Continues the run in `run_dir` from its checkpoint, exactly as if it had not stopped:
+/// the same transitions, updates, metrics and evaluations (only timings differ). Rows that
+/// `metrics.csv` got after the checkpoint are dropped first.
+///
+/// `total_steps` raises the run's step budget (written back into its `spec.toml`) to train
+/// longer than first planned; without it the run continues to its spec's `total_steps`.
+pub fn resume(
+    run_dir: &Path,
+    options: &TrainOptions,
+    total_steps: Option<u64>,
+) -> Result<RunOutcome> {
+    let run = RunDir::open(run_dir)?;
+    let mut spec = RunSpec::from_file(&run.spec_path())?;
+    let (checkpoint, saved, done) = resume_point(&run)?;
+    if let Some(total) = total_steps {
+        if total <= done {
+            return Err(Error::spec(format!(
+                "a total of {total} steps is not above the {done} steps the run has done"
+            )));
+        }
+        spec.train.total_steps = total;
+    }
+    if done >= spec.train.total_steps {
+        return Err(Error::spec(format!(
+            "the run in {} has done all its {} steps; pass a larger total step count to \
+             train longer",
+            run_dir.display(),
+            spec.train.total_steps
+        )));
+    }
+    spec.validate()?;
+    let mut components = spec.build()?;
+    components.agent.load(&checkpoint)?;
+    components.encoder.load(&checkpoint.join(ENCODER_DIR))?;
+    let first = start_episode(&spec, &mut components.env, saved.episodes)?;
+    if total_steps.is_some() {
+        RunDir::write_atomic(&run.spec_path(), spec.to_toml()?.as_bytes())?;
+    }
+    let metrics = MetricsWriter::resume(&run.metrics_path(), saved.steps)?;
+    let state = LoopState::new(&run, saved);
+    drive(&spec, components, first, state, metrics, options)
+}
+
+/// The checkpoint a run resumes from: `checkpoint/` when it was taken at an episode end,
+/// else `resume/` (the episode-end checkpoint kept when the last one was taken mid-episode);
+/// with the steps the latest checkpoint has done.
+fn resume_point(run: &RunDir) -> Result<(PathBuf, TrainerState, u64)> {
+    let latest = run.checkpoint_path();
+    let state_path = latest.join(TRAINER_STATE_FILE);
+    if !state_path.is_file() {
+        return Err(Error::Other(format!(
+            "{} has no checkpoint to resume from (no {}); a run writes one at its first \
+             episode end after `checkpoint_every` steps, on Ctrl-C and at its end",
+            run.path().display(),
+            state_path.display()
+        )));
+    }
+    let saved = read_trainer_state(&latest)?;
+    let done = saved.steps;
+    if saved.at_episode_end {
+        return Ok((latest, saved, done));
+    }
+    let earlier = run.resume_path();
+    if earlier.join(TRAINER_STATE_FILE).is_file() {
+        let state = read_trainer_state(&earlier)?;
+        if state.at_episode_end {
+            return Ok((earlier, state, done));
+        }
+    }
+    Err(Error::Other(format!(
+        "the checkpoint in {} was taken at step {}, in the middle of an episode, and no \
+         checkpoint at an episode end is left to continue from exactly (set \
+         `checkpoint_every` to keep one)",
+        latest.display(),
+        saved.steps
+    )))
+}
+
+fn read_trainer_state(checkpoint: &Path) -> Result<TrainerState> {
+    let path = checkpoint.join(TRAINER_STATE_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    serde_json::from_str(&text)
+        .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))
+}
+
+/// Runs the loop from `state` and records how it ended in `summary.json`.
+fn drive(
+    spec: &RunSpec,
+    components: RunComponents,
+    first: EpisodeStart,
+    mut state: LoopState,
+    mut metrics: MetricsWriter,
+    options: &TrainOptions,
+) -> Result<RunOutcome> {
     let progress = Progress::new(spec.train.total_steps, options.progress);
     let result = run_loop(
         spec,
         components,
-        first_info,
+        first,
         &mut state,
         &mut metrics,
         &progress,
-        options.stop.as_deref(),
+        options,
     )
     .and_then(|status| metrics.flush().map(|()| status));
     progress.finish();
@@ -90,75 +236,121 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
         Ok(status) => state.summary(*status, None),
         Err(e) => state.summary(RunStatus::Failed, Some(e)),
     };
-    let summary_written = run_dir.write_summary(&summary);
+    let summary_written = state.run_dir.write_summary(&summary);
     // The training error matters most, then the summary file.
     result?;
     summary_written?;
     Ok(RunOutcome {
-        run_dir: run_dir.path().to_path_buf(),
+        run_dir: state.run_dir.path().to_path_buf(),
         summary,
     })
 }
 
-/// Counters the summary is made from.
+impl Default for TrainerState {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            episodes: 0,
+            evals: Vec::new(),
+            last_update: Metrics::new(),
+            wall_seconds: 0.0,
+            at_episode_end: true,
+        }
+    }
+}
+
+/// The counters the summary and the checkpoint are made from.
 struct LoopState {
     run_dir: RunDir,
     run_name: String,
     started: Instant,
-    steps: u64,
-    episodes: u64,
-    evals: Vec<EvalResult>,
+    /// Steps done when this session started.
+    first_step: u64,
+    counters: TrainerState,
 }
 
 impl LoopState {
-    fn new(spec: &RunSpec, run_dir: &RunDir) -> Self {
+    fn new(run_dir: &RunDir, counters: TrainerState) -> Self {
         let run_name = run_dir
             .path()
             .file_name()
-            .map_or_else(|| spec.run_name(), |n| n.to_string_lossy().into_owned());
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
         Self {
             run_dir: run_dir.clone(),
             run_name,
             started: Instant::now(),
-            steps: 0,
-            episodes: 0,
-            evals: Vec::new(),
+            first_step: counters.steps,
+            counters,
         }
     }
 
+    /// Steps per second in this session.
     fn sps(&self) -> f64 {
         let secs = self.started.elapsed().as_secs_f64();
         if secs > 0.0 {
-            self.steps as f64 / secs
+            (self.counters.steps - self.first_step) as f64 / secs
         } else {
             0.0
         }
     }
 
+    /// The counters as a checkpoint records them.
+    fn snapshot(&self, at_episode_end: bool) -> TrainerState {
+        TrainerState {
+            wall_seconds: self.wall_seconds(),
+            at_episode_end,
+            ..self.counters.clone()
+        }
+    }
+
+    fn wall_seconds(&self) -> f64 {
+        self.counters.wall_seconds + self.started.elapsed().as_secs_f64()
+    }
+
     fn summary(&self, status: RunStatus, error: Option<&Error>) -> Summary {
+        let c = &self.counters;
         Summary {
             run_name: self.run_name.clone(),
             status,
             error: error.map(ToString::to_string),
-            steps: self.steps,
-            episodes: self.episodes,
-            final_eval_return: self.evals.last().map(|e| e.mean),
-            best_eval_return: self.evals.iter().map(|e| e.mean).reduce(f64::max),
-            evals: self.evals.clone(),
-            wall_seconds: self.started.elapsed().as_secs_f64(),
+            steps: c.steps,
+            episodes: c.episodes,
+            final_eval_return: c.evals.last().map(|e| e.mean),
+            best_eval_return: c.evals.iter().map(|e| e.mean).reduce(f64::max),
+            evals: c.evals.clone(),
+            wall_seconds: self.wall_seconds(),
             steps_per_second: self.sps(),
         }
     }
 }
 
+/// The first information state of a training episode and its warm-up action stream.
+struct EpisodeStart {
+    info: InfoState,
+    warmup_rng: ChaCha8Rng,
+}
+
+/// Starts training episode `k` from its own seeds (env reset, delay draws, warm-up
+/// actions), so that where it starts depends on `k` alone.
+fn start_episode(spec: &RunSpec, env: &mut DelayedEnv, k: u64) -> Result<EpisodeStart> {
+    let tag = format!("episode{k}");
+    let stream = |name: &str| derive_seed(derive_seed(spec.seed, name), &tag);
+    env.reseed(stream("train_delay"));
+    let info = env.reset(Some(stream("env")))?;
+    Ok(EpisodeStart {
+        info,
+        warmup_rng: ChaCha8Rng::seed_from_u64(stream("warmup")),
+    })
+}
+
 fn run_loop(
     spec: &RunSpec,
     components: RunComponents,
-    first_info: InfoState,
+    first: EpisodeStart,
     state: &mut LoopState,
     metrics: &mut MetricsWriter,
     progress: &Progress,
-    stop: Option<&AtomicBool>,
+    options: &TrainOptions,
 ) -> Result<RunStatus> {
     let RunComponents {
         mut env,
@@ -167,12 +359,15 @@ fn run_loop(
         mut agent,
     } = components;
     let settings = &spec.train;
-    let mut warmup_rng = ChaCha8Rng::seed_from_u64(derive_seed(spec.seed, "warmup"));
-    let mut info = first_info;
+    let EpisodeStart {
+        mut info,
+        mut warmup_rng,
+    } = first;
     let mut obs = encode(encoder.as_mut(), &info)?;
     let mut delayed_return = 0.0;
-    let mut last_update = Metrics::new();
-    for step in 1..=settings.total_steps {
+    let mut checkpoint_pending = false;
+    let mut stopping = false;
+    for step in state.first_step + 1..=settings.total_steps {
         let warming_up = step <= settings.warmup_steps;
         let action = if warming_up {
             env.action_space().sample_f32(&mut warmup_rng)
@@ -194,12 +389,13 @@ fn run_loop(
         delayed_return += out.reward;
         if !warming_up {
             for _ in 0..settings.updates_per_step {
-                last_update = agent.update()?;
+                state.counters.last_update = agent.update()?;
             }
         }
-        state.steps = step;
-        if out.done() {
-            state.episodes += 1;
+        state.counters.steps = step;
+        let episode_ended = out.done();
+        if episode_ended {
+            state.counters.episodes += 1;
             metrics.log(step, "charts/episodic_return", env.episode_return())?;
             metrics.log(
                 step,
@@ -209,31 +405,19 @@ fn run_loop(
             metrics.log(step, "charts/delayed_return", delayed_return)?;
             delayed_return = 0.0;
             metrics.flush()?;
-            info = env.reset(None)?;
-            obs = encode(encoder.as_mut(), &info)?;
         } else {
             info = out.info;
             obs = next_obs;
         }
         if step % settings.log_every == 0 {
-            for (key, value) in &last_update {
+            for (key, value) in &state.counters.last_update {
                 metrics.log(step, key, *value)?;
             }
             metrics.log(step, "time/sps", state.sps())?;
         }
         let eval_due = spec.eval.every > 0 && step % spec.eval.every == 0;
         if eval_due || step == settings.total_steps {
-            let evaluated = evaluate(
-                spec,
-                &mut eval_env,
-                encoder.as_mut(),
-                agent.as_mut(),
-                step,
-                stop,
-            )?;
-            let Some(result) = evaluated else {
-                return interrupt(agent.as_ref(), state, progress);
-            };
+            let result = evaluate(spec, &mut eval_env, encoder.as_mut(), agent.as_mut(), step)?;
             metrics.log(step, "eval/return_mean", result.mean)?;
             metrics.log(step, "eval/return_std", result.std)?;
             metrics.flush()?;
@@ -243,28 +427,55 @@ fn run_loop(
                 result.std,
                 result.returns.len()
             ));
-            state.evals.push(result);
+            state.counters.evals.push(result);
         }
-        let checkpoint_due = settings.checkpoint_every > 0 && step % settings.checkpoint_every == 0;
-        if checkpoint_due || step == settings.total_steps {
-            save_checkpoint(agent.as_ref(), &state.run_dir)?;
+        checkpoint_pending |=
+            settings.checkpoint_every > 0 && step % settings.checkpoint_every == 0;
+        let session_steps = step - state.first_step;
+        if !stopping
+            && step < settings.total_steps
+            && (stop_requested(options.stop.as_deref())
+                || options.stop_after.is_some_and(|n| session_steps >= n))
+        {
+            stopping = true;
+            if !episode_ended {
+                progress.println(&format!(
+                    "stopping at the end of this episode (step {step}), to save a checkpoint \
+                     the run can be resumed from"
+                ));
+            }
         }
-        progress.update(step, state.sps(), state.evals.last().map(|e| e.mean));
-        if stop_requested(stop) && step < settings.total_steps {
-            return interrupt(agent.as_ref(), state, progress);
+        let last = step == settings.total_steps;
+        if episode_ended && (checkpoint_pending || stopping || last) || last {
+            metrics.flush()?;
+            save_checkpoint(
+                agent.as_ref(),
+                encoder.as_ref(),
+                &state.run_dir,
+                &state.snapshot(episode_ended),
+            )?;
+            checkpoint_pending = false;
+        }
+        progress.update(
+            step,
+            state.sps(),
+            state.counters.evals.last().map(|e| e.mean),
+        );
+        if episode_ended && !last {
+            if stopping {
+                progress.println(&format!(
+                    "stopped at step {step}; continue with `deer resume {}`",
+                    state.run_dir.path().display()
+                ));
+                return Ok(RunStatus::Interrupted);
+            }
+            let next = start_episode(spec, &mut env, state.counters.episodes)?;
+            info = next.info;
+            warmup_rng = next.warmup_rng;
+            obs = encode(encoder.as_mut(), &info)?;
         }
     }
     Ok(RunStatus::Completed)
-}
-
-/// Ends an interrupted run: the checkpoint holds the agent after `state.steps` steps.
-fn interrupt(agent: &dyn Agent, state: &LoopState, progress: &Progress) -> Result<RunStatus> {
-    progress.println(&format!(
-        "interrupted at step {}: saving the checkpoint",
-        state.steps
-    ));
-    save_checkpoint(agent, &state.run_dir)?;
-    Ok(RunStatus::Interrupted)
 }
 
 /// Encodes `info`, checking that the encoder keeps its promised length.
@@ -282,24 +493,19 @@ fn encode(encoder: &mut dyn Encoder, info: &InfoState) -> Result<Vec<f32>> {
 
 /// Runs the spec's deterministic evaluation episodes; the same seeds every time, so
 /// evaluations along a run are comparable.
-/// `None` when a stop request cut the evaluation short.
 fn evaluate(
     spec: &RunSpec,
     env: &mut DelayedEnv,
     encoder: &mut dyn Encoder,
     agent: &mut dyn Agent,
     step: u64,
-    stop: Option<&AtomicBool>,
-) -> Result<Option<EvalResult>> {
+) -> Result<EvalResult> {
     let eval_seed = derive_seed(spec.seed, "eval");
     env.reseed(derive_seed(eval_seed, "delay"));
     let mut returns = Vec::new();
     for episode in 0..spec.eval.episodes {
         let mut info = env.reset(Some(derive_seed(eval_seed, &format!("episode{episode}"))))?;
         loop {
-            if stop_requested(stop) {
-                return Ok(None);
-            }
             let obs = encode(encoder, &info)?;
             let action = agent.act(&obs, &info, ActMode::Deterministic)?;
             let out = env.step(&action)?;
@@ -310,7 +516,7 @@ fn evaluate(
         }
         returns.push(env.episode_return());
     }
-    Ok(Some(EvalResult::new(step, returns)))
+    Ok(EvalResult::new(step, returns))
 }
 
 /// Whether the run was asked to stop.
@@ -318,23 +524,50 @@ fn stop_requested(stop: Option<&AtomicBool>) -> bool {
     stop.is_some_and(|s| s.load(Ordering::Relaxed))
 }
 
-/// Writes the agent's checkpoint into `checkpoint.tmp`, then swaps it in; a crash while
-/// saving leaves the previous checkpoint as `checkpoint` (or, mid-swap, `checkpoint.old`).
-fn save_checkpoint(agent: &dyn Agent, run_dir: &RunDir) -> Result<()> {
+/// Writes the checkpoint (agent, encoder, the trainer's counters) into `checkpoint.tmp`,
+/// then swaps it in; a crash while saving leaves the previous checkpoint as `checkpoint`
+/// (or, mid-swap, `checkpoint.old`).
+fn save_checkpoint(
+    agent: &dyn Agent,
+    encoder: &dyn Encoder,
+    run_dir: &RunDir,
+    counters: &TrainerState,
+) -> Result<()> {
     let final_dir = run_dir.checkpoint_path();
     let tmp = final_dir.with_extension("tmp");
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    }
-    std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    remove_dir_if_present(&tmp)?;
+    let encoder_dir = tmp.join(ENCODER_DIR);
+    std::fs::create_dir_all(&encoder_dir).map_err(|e| Error::io(&encoder_dir, e))?;
     agent.save(&tmp)?;
+    encoder.save(&encoder_dir)?;
+    let json = serde_json::to_vec_pretty(counters).map_err(|e| Error::Other(e.to_string()))?;
+    let state_path = tmp.join(TRAINER_STATE_FILE);
+    std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
+    let resume_dir = run_dir.resume_path();
     let old = final_dir.with_extension("old");
     if final_dir.exists() {
-        std::fs::rename(&final_dir, &old).map_err(|e| Error::io(&final_dir, e))?;
+        // A mid-episode checkpoint keeps the episode-end one before it to resume from.
+        let keep = !counters.at_episode_end
+            && read_trainer_state(&final_dir).is_ok_and(|s| s.at_episode_end);
+        let (from, to) = if keep {
+            remove_dir_if_present(&resume_dir)?;
+            (&final_dir, &resume_dir)
+        } else {
+            (&final_dir, &old)
+        };
+        std::fs::rename(from, to).map_err(|e| Error::io(from, e))?;
     }
     std::fs::rename(&tmp, &final_dir).map_err(|e| Error::io(&final_dir, e))?;
-    if old.exists() {
-        std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+    remove_dir_if_present(&old)?;
+    if counters.at_episode_end {
+        remove_dir_if_present(&resume_dir)?;
+    }
+    Ok(())
+}
+
+fn remove_dir_if_present(dir: &Path) -> Result<()> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
     Ok(())
 }

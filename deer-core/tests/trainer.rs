@@ -68,11 +68,7 @@ impl Env for FailingEnv {
 }
 
 fn options(dir: &std::path::Path) -> TrainOptions {
-    TrainOptions {
-        runs_dir: dir.to_path_buf(),
-        progress: false,
-        stop: None,
-    }
+    TrainOptions::new(dir)
 }
 
 const INDEX_SPEC: &str = r#"
@@ -128,6 +124,12 @@ fn a_run_writes_spec_metrics_summary_and_checkpoint() {
         outcome
             .run_dir
             .join("checkpoint/random_agent.json")
+            .is_file()
+    );
+    assert!(
+        outcome
+            .run_dir
+            .join("checkpoint/trainer_state.json")
             .is_file()
     );
     // The stored spec is the resolved one and parses back to itself.
@@ -199,10 +201,13 @@ struct StopperEnvSpec {}
 #[typetag::serde(name = "test_stopper")]
 impl EnvSpec for StopperEnvSpec {
     fn build(&self) -> Result<Box<dyn Env>> {
-        Ok(Box::new(StopperEnv {
-            inner: deer_core::index_env::IndexEnv::new(1),
-            t: 0,
-        }))
+        Ok(Box::new(deer_core::time_limit::TimeLimit::new(
+            StopperEnv {
+                inner: deer_core::index_env::IndexEnv::new(1),
+                t: 0,
+            },
+            100,
+        )))
     }
 }
 
@@ -235,26 +240,28 @@ impl Env for StopperEnv {
 #[test]
 fn a_stop_request_ends_the_run_cleanly_with_its_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let text = "[env]\ntype = \"test_stopper\"\n[train]\ntotal_steps = 100\n[eval]\nevery = 0\n";
+    let text = "[env]\ntype = \"test_stopper\"\n[train]\ntotal_steps = 300\n[eval]\nevery = 0\n";
     let spec = RunSpec::from_toml_str(text, "stop.toml").unwrap();
     let stop = STOP
         .get_or_init(|| Arc::new(AtomicBool::new(false)))
         .clone();
-    let outcome = train(
-        &spec,
-        &TrainOptions {
-            stop: Some(stop),
-            ..options(dir.path())
-        },
-    )
-    .unwrap();
+    let mut stopping = options(dir.path());
+    stopping.stop = Some(stop);
+    let outcome = train(&spec, &stopping).unwrap();
     assert_eq!(outcome.summary.status, RunStatus::Interrupted);
-    assert_eq!(outcome.summary.steps, 30);
+    // The stop came at step 30; the run finished its 100-step episode first.
+    assert_eq!(outcome.summary.steps, 100);
     assert!(outcome.summary.evals.is_empty());
     assert!(
         outcome
             .run_dir
             .join("checkpoint/random_agent.json")
+            .is_file()
+    );
+    assert!(
+        outcome
+            .run_dir
+            .join("checkpoint/trainer_state.json")
             .is_file()
     );
     let summary = std::fs::read_to_string(outcome.run_dir.join("summary.json")).unwrap();
@@ -265,10 +272,8 @@ fn a_stop_request_ends_the_run_cleanly_with_its_checkpoint() {
 fn a_stop_request_before_the_start_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
-    let options = TrainOptions {
-        stop: Some(Arc::new(AtomicBool::new(true))),
-        ..options(dir.path())
-    };
+    let mut options = options(dir.path());
+    options.stop = Some(Arc::new(AtomicBool::new(true)));
     let err = train(&spec, &options).unwrap_err();
     assert!(
         err.to_string()
@@ -276,4 +281,95 @@ fn a_stop_request_before_the_start_writes_nothing() {
         "{err}"
     );
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
+}
+
+/// `metrics.csv` without the timing rows, which differ between any two runs.
+fn metrics_without_timings(run_dir: &std::path::Path) -> String {
+    std::fs::read_to_string(run_dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.contains("time/sps"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn a_stopped_run_resumed_equals_the_run_never_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let whole = train(&spec, &options(&dir.path().join("whole"))).unwrap();
+    let mut chunked = options(&dir.path().join("chunked"));
+    chunked.stop_after = Some(30);
+    let first = train(&spec, &chunked).unwrap();
+    // Episodes are 20 env steps (fill steps included): the stop after 30 agent steps waits
+    // for the end of the second episode.
+    assert_eq!(first.summary.status, RunStatus::Interrupted);
+    assert_eq!(first.summary.episodes, 2);
+    assert!(
+        (30..40).contains(&first.summary.steps),
+        "{}",
+        first.summary.steps
+    );
+    // A crash after the checkpoint leaves rows the resumed run must not repeat.
+    let metrics_path = first.run_dir.join("metrics.csv");
+    let mut text = std::fs::read_to_string(&metrics_path).unwrap();
+    text.push_str(&format!(
+        "{},charts/episodic_return,123\n",
+        first.summary.steps + 1
+    ));
+    std::fs::write(&metrics_path, text).unwrap();
+    let plain = options(dir.path());
+    let second = deer_core::trainer::resume(&first.run_dir, &plain, None).unwrap();
+    assert_eq!(
+        (second.summary.status, second.summary.steps),
+        (RunStatus::Completed, 100)
+    );
+    assert_eq!(second.summary.evals, whole.summary.evals);
+    assert_eq!(second.summary.episodes, whole.summary.episodes);
+    assert_eq!(
+        metrics_without_timings(&second.run_dir),
+        metrics_without_timings(&whole.run_dir)
+    );
+    // Done: resuming again is refused unless the budget grows.
+    let err = deer_core::trainer::resume(&second.run_dir, &plain, None).unwrap_err();
+    assert!(
+        err.to_string().contains("has done all its 100 steps"),
+        "{err}"
+    );
+    // Training longer restarts from the last episode end before step 100 and equals a run
+    // planned for 120 steps from the start.
+    let longer = deer_core::trainer::resume(&second.run_dir, &plain, Some(120)).unwrap();
+    assert_eq!(longer.summary.steps, 120);
+    let resolved = std::fs::read_to_string(longer.run_dir.join("spec.toml")).unwrap();
+    assert!(resolved.contains("total_steps = 120"), "{resolved}");
+    let mut planned = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    planned.train.total_steps = 120;
+    let planned = train(&planned, &options(&dir.path().join("planned"))).unwrap();
+    assert_eq!(longer.summary.evals, planned.summary.evals);
+    assert_eq!(
+        metrics_without_timings(&longer.run_dir),
+        metrics_without_timings(&planned.run_dir)
+    );
+}
+
+#[test]
+fn resuming_without_a_good_checkpoint_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let err = deer_core::trainer::resume(&dir.path().join("nowhere"), &options(dir.path()), None)
+        .unwrap_err();
+    assert!(err.to_string().contains("no such run folder"), "{err}");
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let mut chunked = options(dir.path());
+    chunked.stop_after = Some(1);
+    let run = train(&spec, &chunked).unwrap();
+    let state = run.run_dir.join("checkpoint/trainer_state.json");
+    std::fs::write(&state, "{\"steps\": ").unwrap();
+    let err = deer_core::trainer::resume(&run.run_dir, &chunked, None).unwrap_err();
+    assert!(err.to_string().contains("corrupt checkpoint"), "{err}");
+    std::fs::remove_dir_all(run.run_dir.join("checkpoint")).unwrap();
+    let err = deer_core::trainer::resume(&run.run_dir, &chunked, None).unwrap_err();
+    assert!(
+        err.to_string().contains("no checkpoint to resume from"),
+        "{err}"
+    );
 }

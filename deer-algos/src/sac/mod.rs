@@ -7,6 +7,7 @@
 //! one does not. SACAS is this agent over the `augmented` encoder: just a spec.
 
 pub mod bench;
+mod checkpoint;
 pub mod networks;
 pub mod update;
 
@@ -18,7 +19,7 @@ use deer_core::agent::{ActMode, Agent, AgentContext, Metrics, Transition};
 use deer_core::replay::{Batch, ReplayBuffer};
 use deer_core::{AgentSpec, Error, InfoState, Result};
 use deer_encoders::nn::tensor::{matrix, plain_device, train_device, values};
-use deer_encoders::nn::{AdamSettings, ScalarAdam, store};
+use deer_encoders::nn::{AdamSettings, ScalarAdam};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -274,7 +275,11 @@ impl Agent for Sac {
             )));
         }
         let device = plain_device();
-        let eps = self.noise(1, &device);
+        // The deterministic action draws no noise, so evaluations leave the RNG alone.
+        let eps = match mode {
+            ActMode::Explore => self.noise(1, &device),
+            ActMode::Deterministic => Tensor::zeros([1, self.action_dim], &device),
+        };
         let (scale, bias) = self.bounds(&device);
         let x = matrix(obs.to_vec(), 1, self.obs_dim, &device);
         let sample = self.acting_actor.sample(x, eps, &scale, &bias);
@@ -303,37 +308,10 @@ impl Agent for Sac {
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        store::save(&self.actor, &dir.join("actor.safetensors"))?;
-        store::save(&self.critic, &dir.join("critic.safetensors"))?;
-        store::save(&self.target, &dir.join("critic_target.safetensors"))?;
-        let state = serde_json::json!({
-            "log_alpha": self.log_alpha,
-            "alpha_optim": self.alpha_optim,
-            "updates": self.updates,
-        });
-        let path = dir.join("sac_state.json");
-        std::fs::write(&path, state.to_string()).map_err(|e| Error::io(&path, e))
+        checkpoint::save(self, dir)
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
-        store::load(&mut self.actor, &dir.join("actor.safetensors"))?;
-        store::load(&mut self.critic, &dir.join("critic.safetensors"))?;
-        store::load(&mut self.target, &dir.join("critic_target.safetensors"))?;
-        self.acting_actor = self.actor.valid();
-        let path = dir.join("sac_state.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let state: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
-        let field = |name: &str| {
-            state
-                .get(name)
-                .cloned()
-                .ok_or_else(|| Error::Other(format!("{}: no `{name}`", path.display())))
-        };
-        let parse = |e: serde_json::Error| Error::Other(format!("{}: {e}", path.display()));
-        self.log_alpha = serde_json::from_value(field("log_alpha")?).map_err(parse)?;
-        self.alpha_optim = serde_json::from_value(field("alpha_optim")?).map_err(parse)?;
-        self.updates = serde_json::from_value(field("updates")?).map_err(parse)?;
-        Ok(())
+        checkpoint::load(self, dir)
     }
 }

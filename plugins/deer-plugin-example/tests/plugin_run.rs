@@ -47,15 +47,7 @@ fn a_run_spec_using_both_plugins_trains_from_toml() {
     assert_eq!(parts.encoder.dim(), 3 + 1 + 1);
     assert_eq!(parts.env.max_delay(), 4);
     let dir = tempfile::tempdir().unwrap();
-    let outcome = train(
-        &spec,
-        &TrainOptions {
-            runs_dir: dir.path().to_path_buf(),
-            progress: false,
-            stop: None,
-        },
-    )
-    .unwrap();
+    let outcome = train(&spec, &TrainOptions::new(dir.path())).unwrap();
     assert_eq!(outcome.summary.status, deer::run_dir::RunStatus::Completed);
     assert_eq!(outcome.summary.steps, 400);
     assert_eq!(outcome.summary.evals.len(), 2);
