@@ -81,10 +81,25 @@ def sb3_worker(steps: int, threads: int, seed: int) -> None:
         seed=seed,
         verbose=0,
     )
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class LearningStartsClock(BaseCallback):
+        """Notes the time when the first update is due."""
+
+        def __init__(self):
+            super().__init__()
+            self.at = None
+
+        def _on_step(self) -> bool:
+            if self.at is None and self.num_timesteps >= LEARNING_STARTS:
+                self.at = time.perf_counter()
+            return True
+
+    clock = LearningStartsClock()
     start = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    seconds = time.perf_counter() - start
-    print(json.dumps({"steps": steps, "seconds": seconds}))
+    model.learn(total_timesteps=steps, callback=clock)
+    end = time.perf_counter()
+    print(json.dumps({"steps": steps, "seconds": end - start, "update_seconds": end - clock.at}))
 
 
 def measured(cmd, env) -> tuple[str, float]:
@@ -157,6 +172,7 @@ def main() -> None:
             )
             sb3 = json.loads(out.strip().splitlines()[-1])
             sb3_sps = sb3["steps"] / sb3["seconds"]
+            sb3_update_sps = (args.steps - LEARNING_STARTS) / sb3["update_seconds"]
             runs = pathlib.Path(tmp) / f"runs{threads}"
             _, deer_rss = measured(
                 [str(deer), "run", str(spec), "--quiet", "--runs-dir", str(runs),
@@ -165,12 +181,33 @@ def main() -> None:
             )
             (summary_path,) = runs.glob("*/summary.json")
             summary = json.loads(summary_path.read_text())
-            rows.append((threads, summary["steps_per_second"], sb3_sps, deer_rss, sb3_rss))
-    print(f"SAC on HalfCheetah-v5, {args.steps} env steps per run ({LEARNING_STARTS} random, then 1 update each)")
-    print(f"{'threads':<8}{'deer steps/s':>14}{'SB3 steps/s':>13}{'deer/SB3':>10}{'deer MiB':>10}{'SB3 MiB':>9}{'deer/SB3':>10}")
-    for threads, deer_sps, sb3_sps, deer_rss, sb3_rss in rows:
-        print(f"{threads:<8}{deer_sps:>14.1f}{sb3_sps:>13.1f}{deer_sps / sb3_sps:>9.2f}x"
-              f"{deer_rss:>10.0f}{sb3_rss:>9.0f}{deer_rss / sb3_rss:>9.2f}x")
+            deer_sps = summary["steps_per_second"]
+            # `time/sps` at step LEARNING_STARTS (log_every divides it) dates the first update.
+            metrics = (summary_path.parent / "metrics.csv").read_text().splitlines()
+            (sps_at_start,) = [
+                float(line.split(",")[2])
+                for line in metrics
+                if line.startswith(f"{LEARNING_STARTS},time/sps,")
+            ]
+            deer_update_seconds = args.steps / deer_sps - LEARNING_STARTS / sps_at_start
+            deer_update_sps = (args.steps - LEARNING_STARTS) / deer_update_seconds
+            rows.append(
+                (threads, deer_sps, sb3_sps, deer_update_sps, sb3_update_sps, deer_rss, sb3_rss)
+            )
+    print(
+        f"SAC on HalfCheetah-v5, {args.steps} env steps per run ({LEARNING_STARTS} random, "
+        "then 1 update each); steps/s over the whole run and over the update phase alone"
+    )
+    print(
+        f"{'threads':<8}{'deer':>9}{'SB3':>9}{'ratio':>8}{'deer upd':>10}{'SB3 upd':>9}"
+        f"{'ratio':>8}{'deer MiB':>10}{'SB3 MiB':>9}{'ratio':>8}"
+    )
+    for threads, deer_sps, sb3_sps, deer_upd, sb3_upd, deer_rss, sb3_rss in rows:
+        print(
+            f"{threads:<8}{deer_sps:>9.1f}{sb3_sps:>9.1f}{deer_sps / sb3_sps:>7.2f}x"
+            f"{deer_upd:>10.1f}{sb3_upd:>9.1f}{deer_upd / sb3_upd:>7.2f}x"
+            f"{deer_rss:>10.0f}{sb3_rss:>9.0f}{deer_rss / sb3_rss:>7.2f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -164,20 +164,16 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
             quiet,
             stop_after,
             threads,
-        } => {
-            set_threads(threads)?;
+        } => in_pool(threads, || {
             run(spec.as_deref(), runs_dir, quiet, stop_after)
-        }
+        }),
         Command::Resume {
             run_dir,
             total_steps,
             quiet,
             stop_after,
             threads,
-        } => {
-            set_threads(threads)?;
-            resume(&run_dir, total_steps, quiet, stop_after)
-        }
+        } => in_pool(threads, || resume(&run_dir, total_steps, quiet, stop_after)),
         Command::Check { spec } => check(&spec).map(|()| ExitCode::SUCCESS),
         Command::List => list().map(|()| ExitCode::SUCCESS),
         Command::DelayTrace { spec, steps, seed } => {
@@ -255,15 +251,23 @@ fn resume(
     report(&outcome, total)
 }
 
-/// Sizes the global thread pool the networks' arithmetic runs on (rayon's default, one
-/// thread per core, when `threads` is `None`).
-fn set_threads(threads: Option<u64>) -> crate::Result<()> {
-    let Some(n) = threads else { return Ok(()) };
-    let n = usize::try_from(n).map_err(|e| Error::spec(format!("--threads {n}: {e}")))?;
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build_global()
-        .map_err(|e| Error::Other(format!("--threads {n}: {e}")))
+/// Runs `work` on a worker of a thread pool of `threads` threads (one per core when `None`),
+/// which the networks' arithmetic then uses. The training loop itself runs on a worker, so
+/// that the pool's threads are all the threads there are (a caller outside the pool would
+/// add one more thread competing for the cores).
+fn in_pool<T: Send>(
+    threads: Option<u64>,
+    work: impl FnOnce() -> crate::Result<T> + Send,
+) -> crate::Result<T> {
+    let mut builder = rayon::ThreadPoolBuilder::new().stack_size(8 << 20);
+    if let Some(n) = threads {
+        let n = usize::try_from(n).map_err(|e| Error::spec(format!("--threads {n}: {e}")))?;
+        builder = builder.num_threads(n);
+    }
+    let pool = builder
+        .build()
+        .map_err(|e| Error::Other(format!("cannot start the thread pool: {e}")))?;
+    pool.install(work)
 }
 
 fn train_options(runs_dir: PathBuf, quiet: bool, stop_after: Option<u64>) -> TrainOptions {

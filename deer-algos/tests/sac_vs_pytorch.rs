@@ -171,13 +171,13 @@ fn actor_loss_and_gradients_match_pytorch() {
     let data = Data::load();
     let mut sac = sac();
     let obs = data.matrix("obs", &train_device());
-    let loss = actor_loss(&sac, obs, data.matrix("noise_actor_0", &train_device()));
+    let loss = actor_loss(&sac, obs, data.matrix("noise_actor_0", &train_device())).unwrap();
     assert_close(
         "actor loss",
-        &values(loss.clone()).unwrap(),
+        &[loss.value],
         &[data.scalar("expected.initial_actor_loss")],
     );
-    let grads = loss.backward();
+    let grads = loss.surrogate.backward();
     let grad = |t: Tensor<2>| values(t.grad(&grads).unwrap()).unwrap();
     let grad1 = |t: Tensor<1>| values(t.grad(&grads).unwrap()).unwrap();
     let actor = sac.actor_mut();

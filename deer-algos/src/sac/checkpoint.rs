@@ -3,7 +3,7 @@
 //! | file | what |
 //! |---|---|
 //! | `actor.bpk`, `critic.bpk` | the trained networks in burn's format, which keeps the parameter ids the optimizer states are keyed by |
-//! | `actor_optim.bpk`, `critic_optim.bpk` | the Adam moments and step counts |
+//! | `actor_optim.bpk`, `q1_optim.bpk`, `q2_optim.bpk` | the Adam moments and step counts |
 //! | `replay.safetensors` | the replay buffer ([`ReplayBuffer::save`]) |
 //! | `sac_state.json` | `log α`, its Adam state, the update count, the agent's RNG, the last actor/α losses |
 //! | `actor.safetensors`, `critic.safetensors`, `critic_target.safetensors` | the weights in PyTorch's layout (read with `safetensors.torch.load_file`); the target critics are only kept here |
@@ -40,7 +40,9 @@ pub(super) fn save(sac: &Sac, dir: &Path) -> Result<()> {
     save_native(&sac.actor, &dir.join("actor.bpk"))?;
     save_native(&sac.critic, &dir.join("critic.bpk"))?;
     save_optimizer(&sac.actor_optim, &dir.join("actor_optim.bpk"))?;
-    save_optimizer(&sac.critic_optim, &dir.join("critic_optim.bpk"))?;
+    let [q1_optim, q2_optim] = &sac.critic_optims;
+    save_optimizer(q1_optim, &dir.join("q1_optim.bpk"))?;
+    save_optimizer(q2_optim, &dir.join("q2_optim.bpk"))?;
     sac.buffer.save(&dir.join(REPLAY_FILE))?;
     store::save(&sac.actor, &dir.join("actor.safetensors"))?;
     store::save(&sac.critic, &dir.join("critic.safetensors"))?;
@@ -80,9 +82,14 @@ pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
     load_native(&mut critic, &dir.join("critic.bpk"))?;
     store::load(&mut target, &dir.join("critic_target.safetensors"))?;
     let actor_optim = load_optimizer(&dir.join("actor_optim.bpk"))?;
-    let critic_optim = load_optimizer(&dir.join("critic_optim.bpk"))?;
+    let q1_optim = load_optimizer(&dir.join("q1_optim.bpk"))?;
+    let q2_optim = load_optimizer(&dir.join("q2_optim.bpk"))?;
     sac.actor_optim = sac.spec.adam.config().init().load_record(actor_optim);
-    sac.critic_optim = sac.spec.adam.config().init().load_record(critic_optim);
+    let adam = sac.spec.adam.config();
+    sac.critic_optims = [
+        adam.init().load_record(q1_optim),
+        adam.init().load_record(q2_optim),
+    ];
     sac.acting_actor = actor.valid();
     sac.actor = actor;
     sac.critic = critic;

@@ -140,7 +140,9 @@ pub struct Sac {
     /// The targets, without autodiff.
     target: TwinCritic,
     actor_optim: ModuleOptimizer,
-    critic_optim: ModuleOptimizer,
+    /// One Adam per critic (per-parameter states, so the same as CleanRL's one optimizer
+    /// over both), so the two critic steps can run in parallel.
+    critic_optims: [ModuleOptimizer; 2],
     log_alpha: f64,
     alpha_optim: ScalarAdam,
     target_entropy: f64,
@@ -203,7 +205,7 @@ impl Sac {
             critic,
             target,
             actor_optim: spec.adam.config().init(),
-            critic_optim: spec.adam.config().init(),
+            critic_optims: [spec.adam.config().init(), spec.adam.config().init()],
             log_alpha: if spec.autotune { 0.0 } else { spec.alpha.ln() },
             alpha_optim: ScalarAdam::default(),
             target_entropy: -(action_dim as f64),

@@ -1,9 +1,10 @@
 //! One SAC update: critics, then (every `policy_frequency` updates) actor and α, then targets.
 
-use burn::optim::GradientsParams;
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use deer_core::agent::Metrics;
 use deer_core::{Error, Result};
+use deer_encoders::nn::Mlp;
 use deer_encoders::nn::tensor::{matrix, plain_device, scalar, train_device};
 
 use super::Sac;
@@ -96,14 +97,10 @@ impl Noise {
     }
 }
 
-/// The critics' losses on `batch`: `(qf1, qf2)`, each the mean squared error against the TD
-/// target `r + γ (1 - terminated) (min Q'(s', a') - α log π(a'|s'))`, the target computed
-/// without autodiff from the current actor (next-action noise `next_noise`) and the targets.
-pub fn critic_losses(
-    sac: &Sac,
-    batch: &MinibatchTensors,
-    next_noise: Tensor<2>,
-) -> (Tensor<1>, Tensor<1>) {
+/// The TD target `r + γ (1 - terminated) (min Q'(s', a') - α log π(a'|s'))`, `[batch, 1]`,
+/// computed without autodiff from the current actor (next-action noise `next_noise`) and the
+/// targets; the two target critics run as parallel tasks.
+pub fn td_target(sac: &Sac, batch: &MinibatchTensors, next_noise: Tensor<2>) -> Tensor<2> {
     let plain = plain_device();
     let alpha = sac.alpha() as f32;
     let (scale, bias) = sac.bounds(&plain);
@@ -111,7 +108,12 @@ pub fn critic_losses(
     let next = sac
         .acting_actor
         .sample(next_obs.clone(), next_noise, &scale, &bias);
-    let (q1_next, q2_next) = sac.target.forward(next_obs, next.action);
+    let input = Tensor::cat(vec![next_obs, next.action], 1);
+    let (q1_input, q2_input) = (input.clone(), input);
+    let (q1_next, q2_next) = rayon::join(
+        move || sac.target.q1.forward(q1_input),
+        move || sac.target.q2.forward(q2_input),
+    );
     let min_next = q1_next.min_pair(q2_next) - next.log_prob.mul_scalar(alpha);
     let not_done = batch
         .terminated
@@ -119,56 +121,137 @@ pub fn critic_losses(
         .without_autodiff()
         .neg()
         .add_scalar(1.0);
-    let target = batch.rewards.clone().without_autodiff()
-        + not_done * min_next.mul_scalar(sac.spec.gamma as f32);
-    let target = target.to_device(&batch.obs.device());
-    let (q1, q2) = sac.critic.forward(batch.obs.clone(), batch.actions.clone());
+    batch.rewards.clone().without_autodiff() + not_done * min_next.mul_scalar(sac.spec.gamma as f32)
+}
+
+/// One critic's loss: the mean squared error of `Q(input)` against `target`.
+fn critic_loss(q: &Mlp, input: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    (q.forward(input) - target).square().mean()
+}
+
+/// The critics' losses on `batch`: `(qf1, qf2)`, each the mean squared error against the
+/// [`td_target`], with autodiff through the critics.
+pub fn critic_losses(
+    sac: &Sac,
+    batch: &MinibatchTensors,
+    next_noise: Tensor<2>,
+) -> (Tensor<1>, Tensor<1>) {
+    let target = td_target(sac, batch, next_noise).to_device(&batch.obs.device());
+    let input = Tensor::cat(vec![batch.obs.clone(), batch.actions.clone()], 1);
     (
-        (q1 - target.clone()).square().mean(),
-        (q2 - target).square().mean(),
+        critic_loss(&sac.critic.q1, input.clone(), target.clone()),
+        critic_loss(&sac.critic.q2, input, target),
     )
 }
 
-/// The actor's loss on `obs` with noise `eps`: `mean(α log π(a|s) - min Q(s, a))`.
+/// One critic's Adam step on its loss; returns the loss. The two critics' steps are
+/// independent (their own graphs and optimizer states), so they run as parallel tasks.
+fn critic_step(
+    q: &mut Mlp,
+    optim: &mut ModuleOptimizer,
+    lr: f64,
+    input: Tensor<2>,
+    target: Tensor<2>,
+) -> Result<f32> {
+    let loss = critic_loss(q, input, target);
+    let grads = GradientsParams::from_grads(loss.backward(), &*q);
+    *q = optim.step(lr, q.clone(), grads);
+    scalar(loss)
+}
+
+/// The actor's loss `mean(α log π(a|s) - min Q(s, a))`, with a surrogate that has its
+/// gradient in the actor's parameters.
+pub struct ActorLoss {
+    /// The loss.
+    pub value: f32,
+    /// `α mean(log π(a|s)) - mean(a · ∂min Q/∂a)` with `∂min Q/∂a` held constant: its
+    /// backward pass gives the actor loss's gradients.
+    pub surrogate: Tensor<1>,
+}
+
+/// The actor's loss on `obs` with noise `eps`.
 ///
-/// The critics enter through a copy whose parameters do not require gradients: the
-/// gradient flows through them to the action, but their weight gradients (which the actor
-/// step would drop) are never computed.
-pub fn actor_loss(sac: &Sac, obs: Tensor<2>, eps: Tensor<2>) -> Tensor<1> {
-    let (scale, bias) = sac.bounds(&obs.device());
+/// The gradient reaches the actor through the action, `∂min Q/∂a`, which the two critics
+/// give in parallel tasks: each on its own leaf copy of the action, through a copy of the
+/// critic whose parameters do not require gradients (so no weight gradients are computed),
+/// and per sample the smaller critic's gradient is taken (as `min`'s backward does).
+pub fn actor_loss(sac: &Sac, obs: Tensor<2>, eps: Tensor<2>) -> Result<ActorLoss> {
+    let train = obs.device();
+    let (scale, bias) = sac.bounds(&train);
     let alpha = sac.alpha() as f32;
     let pi = sac.actor.sample(obs.clone(), eps, &scale, &bias);
+    let rows = obs.dims()[0];
+    let obs = obs.without_autodiff();
+    let action = pi.action.clone().without_autodiff();
     let frozen = sac.critic.clone().no_grad();
-    let (q1_pi, q2_pi) = frozen.forward(obs, pi.action);
-    (pi.log_prob.mul_scalar(alpha) - q1_pi.min_pair(q2_pi)).mean()
+    let (o1, a1, o2, a2) = (obs.clone(), action.clone(), obs, action);
+    let (first, second) = rayon::join(
+        || action_gradient(&frozen.q1, o1, a1),
+        || action_gradient(&frozen.q2, o2, a2),
+    );
+    let ((q1, g1), (q2, g2)) = (first?, second?);
+    let first_smaller = q1.clone().lower_equal(q2.clone()).float();
+    let grad_min = g1 * first_smaller.clone() + g2 * first_smaller.neg().add_scalar(1.0);
+    let log_prob_mean = pi.log_prob.mean();
+    let value = alpha * scalar(log_prob_mean.clone())? - scalar(q1.min_pair(q2).mean())?;
+    let surrogate =
+        log_prob_mean.mul_scalar(alpha) - (pi.action * grad_min).sum().div_scalar(rows as f32);
+    Ok(ActorLoss { value, surrogate })
+}
+
+/// `Q(obs, action)` and `∂Q/∂action` per sample (one backward pass of `sum Q`: each sample's
+/// Q depends on its own action only), both without autodiff.
+fn action_gradient(q: &Mlp, obs: Tensor<2>, action: Tensor<2>) -> Result<(Tensor<2>, Tensor<2>)> {
+    let action = action.autodiff().require_grad();
+    let input = Tensor::cat(vec![obs.autodiff(), action.clone()], 1);
+    let value = q.forward(input);
+    let grads = value.clone().sum().backward();
+    let grad = action
+        .grad(&grads)
+        .ok_or_else(|| Error::Other("sac: no gradient reached the action".into()))?;
+    Ok((value.without_autodiff(), grad))
 }
 
 /// One update on a given minibatch and noise (deterministic: the equivalence tests drive it).
 pub fn update_on(sac: &mut Sac, batch: MinibatchTensors, noise: Noise) -> Result<UpdateLosses> {
     sac.updates += 1;
-    let train = train_device();
 
-    // Critics: one optimizer over both, on the sum of their losses.
-    let (qf1_loss, qf2_loss) = critic_losses(sac, &batch, noise.next);
-    let qf_loss = qf1_loss.clone() + qf2_loss.clone();
-    let grads = GradientsParams::from_grads(qf_loss.backward(), &sac.critic);
-    let critic = std::mem::replace(&mut sac.critic, sac.target.clone().to_device(&train));
-    sac.critic = sac.critic_optim.step(sac.spec.q_lr, critic, grads);
+    // Critics: each on its own loss (the gradients of CleanRL's summed loss), in parallel.
+    // The inputs are constants without autodiff, so the two graphs share no node (a shared
+    // node would merge them into one graph, whose backward passes run one at a time).
+    let target = td_target(sac, &batch, noise.next);
+    let input = Tensor::cat(
+        vec![
+            batch.obs.clone().without_autodiff(),
+            batch.actions.clone().without_autodiff(),
+        ],
+        1,
+    );
+    let lr = sac.spec.q_lr;
+    let (in1, in2) = (input.clone(), input);
+    let (t1, t2) = (target.clone(), target);
+    let [optim1, optim2] = &mut sac.critic_optims;
+    let (q1, q2) = (&mut sac.critic.q1, &mut sac.critic.q2);
+    let (qf1, qf2) = rayon::join(
+        move || critic_step(q1, optim1, lr, in1, t1),
+        move || critic_step(q2, optim2, lr, in2, t2),
+    );
     let mut losses = UpdateLosses {
-        qf1: scalar(qf1_loss)?,
-        qf2: scalar(qf2_loss)?,
+        qf1: qf1?,
+        qf2: qf2?,
         ..UpdateLosses::default()
     };
 
     // Actor and α, `policy_frequency` times every `policy_frequency` updates.
     let (scale_p, bias_p) = sac.bounds(&plain_device());
     for (eps_actor, eps_alpha) in noise.actor_steps {
-        let actor_loss = actor_loss(sac, batch.obs.clone(), eps_actor);
-        let grads = GradientsParams::from_grads(actor_loss.backward(), &sac.actor);
-        let actor = std::mem::replace(&mut sac.actor, sac.acting_actor.clone().to_device(&train));
-        sac.actor = sac.actor_optim.step(sac.spec.policy_lr, actor, grads);
+        let loss = actor_loss(sac, batch.obs.clone(), eps_actor)?;
+        let grads = GradientsParams::from_grads(loss.surrogate.backward(), &sac.actor);
+        sac.actor = sac
+            .actor_optim
+            .step(sac.spec.policy_lr, sac.actor.clone(), grads);
         sac.acting_actor = sac.actor.valid();
-        losses.actor = Some(scalar(actor_loss)?);
+        losses.actor = Some(loss.value);
 
         if sac.spec.autotune {
             // α loss = mean(-α (log π + target entropy)), its gradient in log α by hand.
