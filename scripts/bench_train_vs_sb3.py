@@ -102,7 +102,7 @@ def sb3_worker(steps: int, threads: int, seed: int) -> None:
     print(json.dumps({"steps": steps, "seconds": end - start, "update_seconds": end - clock.at}))
 
 
-def measured(cmd, env) -> tuple[str, float]:
+def measured(cmd, env, cwd) -> tuple[str, float]:
     """Runs `cmd` and returns its stdout and peak RSS in MiB. A fresh wrapper process waits
     for it, so the wrapper's `RUSAGE_CHILDREN` maximum is this one command's alone."""
     wrapper = (
@@ -113,7 +113,7 @@ def measured(cmd, env) -> tuple[str, float]:
         " 'rss_kib': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}))"
     )
     proc = subprocess.run(
-        [sys.executable, "-c", wrapper, *cmd], env=env, capture_output=True, check=False
+        [sys.executable, "-c", wrapper, *cmd], env=env, cwd=cwd, capture_output=True, check=False
     )
     if proc.returncode != 0:
         sys.exit(f"measuring {cmd[0]} failed:\n{proc.stderr.decode(errors='replace')}")
@@ -166,9 +166,10 @@ def main() -> None:
         for threads in [int(t) for t in args.threads.split(",")]:
             env = thread_env(threads)
             out, sb3_rss = measured(
-                [sys.executable, __file__, "--sb3-worker", "--steps", str(args.steps),
-                 "--threads", str(threads), "--seed", str(args.seed)],
+                [sys.executable, os.path.abspath(__file__), "--sb3-worker", "--steps",
+                 str(args.steps), "--threads", str(threads), "--seed", str(args.seed)],
                 env,
+                tmp,  # MuJoCo's Python side writes MUJOCO_LOG.TXT into its working folder
             )
             sb3 = json.loads(out.strip().splitlines()[-1])
             sb3_sps = sb3["steps"] / sb3["seconds"]
@@ -178,6 +179,7 @@ def main() -> None:
                 [str(deer), "run", str(spec), "--quiet", "--runs-dir", str(runs),
                  "--threads", str(threads)],
                 env,
+                tmp,
             )
             (summary_path,) = runs.glob("*/summary.json")
             summary = json.loads(summary_path.read_text())
