@@ -40,7 +40,7 @@ enum Command {
         #[arg(long)]
         quiet: bool,
         /// Stop (at the end of the episode then running, with a checkpoint to resume
-        /// from) after this many steps.
+        /// from) after this many steps, and exit with code 75.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         stop_after: Option<u64>,
         /// Worker threads for the networks' arithmetic (default: one per core).
@@ -58,7 +58,7 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
-        /// Stop again (at an episode end) after this many more steps.
+        /// Stop again (at an episode end, exit code 75) after this many more steps.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         stop_after: Option<u64>,
         /// Worker threads for the networks' arithmetic (default: one per core).
@@ -214,7 +214,8 @@ fn load(spec: Option<&Path>) -> crate::Result<RunSpec> {
     }
 }
 
-/// Trains; exits 130 (as after SIGINT) when the run stopped early.
+/// Trains; exits 130 (as after SIGINT) when Ctrl-C stopped the run early, and
+/// [`EXIT_STOPPED_AFTER`] when `--stop-after` did.
 fn run(
     spec_path: Option<&Path>,
     runs_dir: PathBuf,
@@ -231,9 +232,9 @@ fn run(
     if spec_path.is_none() && !quiet {
         to_stderr("deer: no spec given, running the embedded default demo (configs/default.toml)");
     }
-    let outcome = trainer::train(&spec, &train_options(runs_dir, quiet, stop_after))
-        .map_err(|e| e.with_origin(&origin(spec_path)))?;
-    report(&outcome, spec.train.total_steps)
+    let options = train_options(runs_dir, quiet, stop_after);
+    let outcome = trainer::train(&spec, &options).map_err(|e| e.with_origin(&origin(spec_path)))?;
+    report(&outcome, spec.train.total_steps, &options)
 }
 
 /// Continues a stopped run; exits as [`run`] does.
@@ -248,7 +249,7 @@ fn resume(
     let total = RunSpec::from_file(&outcome.run_dir.join("spec.toml"))?
         .train
         .total_steps;
-    report(&outcome, total)
+    report(&outcome, total, &options)
 }
 
 /// Runs `work` on a worker of a thread pool of `threads` threads (one per core when `None`),
@@ -278,8 +279,17 @@ fn train_options(runs_dir: PathBuf, quiet: bool, stop_after: Option<u64>) -> Tra
     options
 }
 
-/// Prints where the run is and how it ended; 130 when it stopped early.
-fn report(outcome: &trainer::RunOutcome, total_steps: u64) -> crate::Result<ExitCode> {
+/// The exit code of a run that `--stop-after` stopped (with a checkpoint to resume from):
+/// 75, `EX_TEMPFAIL` in `sysexits.h` ("try again later").
+pub const EXIT_STOPPED_AFTER: u8 = 75;
+
+/// Prints where the run is and how it ended; 130 when Ctrl-C stopped it early,
+/// [`EXIT_STOPPED_AFTER`] when `--stop-after` did.
+fn report(
+    outcome: &trainer::RunOutcome,
+    total_steps: u64,
+    options: &TrainOptions,
+) -> crate::Result<ExitCode> {
     let s = &outcome.summary;
     let mut lines = vec![
         format!("run folder: {}", outcome.run_dir.display()),
@@ -305,10 +315,14 @@ fn report(outcome: &trainer::RunOutcome, total_steps: u64) -> crate::Result<Exit
         ));
     }
     print_lines(lines)?;
-    Ok(if interrupted {
-        ExitCode::from(130)
-    } else {
-        ExitCode::SUCCESS
+    let ctrl_c = options
+        .stop
+        .as_ref()
+        .is_some_and(|flag| flag.load(Ordering::SeqCst));
+    Ok(match (interrupted, ctrl_c) {
+        (false, _) => ExitCode::SUCCESS,
+        (true, true) => ExitCode::from(130),
+        (true, false) => ExitCode::from(EXIT_STOPPED_AFTER),
     })
 }
 
@@ -323,8 +337,8 @@ fn stop_on_ctrl_c() -> Arc<AtomicBool> {
             std::process::exit(130);
         }
         to_stderr(
-            "\ninterrupt: finishing the current episode to save a checkpoint \
-             (Ctrl-C again to quit at once; `deer resume` then starts from the last checkpoint)",
+            "\ninterrupt: finishing the current episode to save a checkpoint to resume from \
+             (Ctrl-C again to quit at once, losing the steps since the last checkpoint, if any)",
         );
     });
     if let Err(e) = installed {

@@ -269,7 +269,7 @@ fn a_run_stopped_with_stop_after_resumes_to_the_same_numbers() {
         &[&args[..], &["--stop-after", "250", "--threads", "1"]].concat(),
         dir.path(),
     );
-    assert_eq!(out.status.code(), Some(130), "{}", stderr(&out));
+    assert_eq!(out.status.code(), Some(75), "{}", stderr(&out));
     let text = stdout(&out);
     let resume_line = text
         .lines()

@@ -83,6 +83,24 @@ fn a_stopped_sac_run_resumed_equals_the_run_never_stopped() {
 }
 
 #[test]
+fn the_thread_count_does_not_change_the_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(SPEC, "sac.toml").unwrap();
+    let on_threads = |n: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap();
+        let options = TrainOptions::new(dir.path().join(format!("t{n}")));
+        let outcome = pool.install(|| trainer::train(&spec, &options)).unwrap();
+        metrics_without_timings(&outcome.run_dir)
+    };
+    let one = on_threads(1);
+    assert!(one.iter().any(|l| l.contains("losses/actor")));
+    assert_eq!(on_threads(2), one);
+}
+
+#[test]
 fn a_saved_agent_acts_the_same_after_loading() {
     let spec: Box<dyn AgentSpec> =
         toml::from_str("type = \"sac\"\nhidden = [8]\nlearning_starts = 1").unwrap();
@@ -115,6 +133,7 @@ fn bad_sac_fields_are_spec_errors() {
         "gamma = 1.5",
         "policy_frequency = 0",
         "q_lr = -1.0",
+        "autotune = false\nalpha = 0.0",
     ] {
         let spec: Box<dyn AgentSpec> = toml::from_str(&format!("type = \"sac\"\n{bad}")).unwrap();
         let space = BoxSpace::uniform(-1.0, 1.0, 1).unwrap();

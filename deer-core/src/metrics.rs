@@ -14,6 +14,8 @@ const HEADER: &str = "step,metric,value";
 pub struct MetricsWriter {
     path: PathBuf,
     out: BufWriter<File>,
+    /// Bytes written so far (the header included), flushed or not.
+    written: u64,
 }
 
 impl MetricsWriter {
@@ -27,61 +29,62 @@ impl MetricsWriter {
         let mut writer = Self {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
+            written: 0,
         };
         writer.write_line(format_args!("{HEADER}"))?;
         Ok(writer)
     }
 
-    /// Reopens the `path` of a run being resumed after `step`: rows logged after `step`
-    /// (by a run that died before its next checkpoint) are dropped, atomically, so the file
-    /// reads as if the run had never stopped; new rows are appended.
-    pub fn resume(path: &Path, step: u64) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let mut lines = text.lines();
-        if lines.next() != Some(HEADER) {
+    /// Reopens the `path` of a run being resumed from a checkpoint taken when the file was
+    /// `len` bytes long ([`MetricsWriter::flushed_len`]): what was written after that (rows
+    /// of a run that died before its next checkpoint, a torn last line) is cut off, so the
+    /// file reads as if the run had never stopped; new rows are appended.
+    pub fn resume(path: &Path, len: u64) -> Result<Self> {
+        let file = File::options()
+            .read(true)
+            .write(true)
+            .open(path)
+            .map_err(|e| Error::io(path, e))?;
+        let actual = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        let mut head = vec![0u8; HEADER.len()];
+        let header_ok =
+            std::io::Read::read_exact(&mut &file, &mut head).is_ok() && head == HEADER.as_bytes();
+        if !header_ok || actual < len {
             return Err(Error::Other(format!(
-                "{}: not a deer metrics file (its first line is not `{HEADER}`)",
+                "{}: not the metrics file of this checkpoint (it should start with `{HEADER}` \
+                 and be at least {len} bytes long; it has {actual})",
                 path.display()
             )));
         }
-        let mut kept = format!("{HEADER}\n");
-        for (number, line) in lines.enumerate() {
-            let row_step = line
-                .split(',')
-                .next()
-                .and_then(|s| s.parse::<u64>().ok())
-                .ok_or_else(|| {
-                    Error::Other(format!(
-                        "{}:{}: a row without a step: `{line}`",
-                        path.display(),
-                        number + 2
-                    ))
-                })?;
-            if row_step <= step {
-                kept.push_str(line);
-                kept.push('\n');
-            }
-        }
-        if kept.len() != text.len() {
-            crate::run_dir::RunDir::write_atomic(path, kept.as_bytes())?;
-        }
-        let file = File::options()
-            .append(true)
-            .open(path)
-            .map_err(|e| Error::io(path, e))?;
+        file.set_len(len).map_err(|e| Error::io(path, e))?;
+        let mut out = BufWriter::new(file);
+        std::io::Seek::seek(&mut out, std::io::SeekFrom::End(0)).map_err(|e| Error::io(path, e))?;
         Ok(Self {
             path: path.to_path_buf(),
-            out: BufWriter::new(file),
+            out,
+            written: len,
         })
     }
 
     fn write_line(&mut self, line: std::fmt::Arguments<'_>) -> Result<()> {
-        writeln!(self.out, "{line}").map_err(|e| Error::io(&self.path, e))
+        let text = format!("{line}\n");
+        self.out
+            .write_all(text.as_bytes())
+            .map_err(|e| Error::io(&self.path, e))?;
+        self.written += text.len() as u64;
+        Ok(())
     }
 
     /// Records `value` of `metric` at `step`.
     pub fn log(&mut self, step: u64, metric: &str, value: f64) -> Result<()> {
         self.write_line(format_args!("{step},{metric},{value}"))
+    }
+
+    /// Writes buffered rows to disk and returns the file's length, which a checkpoint
+    /// records for [`MetricsWriter::resume`].
+    pub fn flushed_len(&mut self) -> Result<u64> {
+        self.flush()?;
+        Ok(self.written)
     }
 
     /// Writes buffered rows to disk.
@@ -95,21 +98,29 @@ mod tests {
     use super::*;
 
     #[test]
-    fn resuming_drops_the_rows_after_the_checkpoint_and_appends() {
+    fn resuming_cuts_what_came_after_the_checkpoint_and_appends() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("metrics.csv");
         let mut w = MetricsWriter::create(&path).unwrap();
-        for step in [1, 2, 3, 4] {
-            w.log(step, "x", step as f64).unwrap();
-        }
+        w.log(1, "x", 1.0).unwrap();
+        w.log(2, "x", 2.0).unwrap();
+        let len = w.flushed_len().unwrap();
+        w.log(3, "x", 3.0).unwrap();
         w.flush().unwrap();
         drop(w);
-        let mut w = MetricsWriter::resume(&path, 2).unwrap();
+        // A torn row, as a killed process leaves one.
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("4,x,");
+        std::fs::write(&path, text).unwrap();
+        let mut w = MetricsWriter::resume(&path, len).unwrap();
         w.log(3, "y", 0.5).unwrap();
-        w.flush().unwrap();
+        assert_eq!(w.flushed_len().unwrap(), len + 8);
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(text, "step,metric,value\n1,x,1\n2,x,2\n3,y,0.5\n");
         std::fs::write(&path, "something else\n").unwrap();
-        assert!(MetricsWriter::resume(&path, 2).is_err());
+        assert!(MetricsWriter::resume(&path, 5).is_err());
+        std::fs::write(&path, "step,metric,value\n").unwrap();
+        let err = MetricsWriter::resume(&path, len).err().unwrap().to_string();
+        assert!(err.contains("at least"), "{err}");
     }
 }

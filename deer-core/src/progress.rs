@@ -39,12 +39,14 @@ impl Progress {
         let eval = last_eval.map_or_else(|| "-".to_string(), |r| format!("{r:.1}"));
         match &self.bar {
             // Redrawing is rate-limited by indicatif; formatting is not: skip most steps.
-            Some(bar) if step % 64 == 0 || step == self.total => {
+            Some(bar) if step.is_multiple_of(64) || step == self.total => {
                 bar.set_position(step);
                 bar.set_message(format!("{sps:.0} steps/s | eval {eval}"));
             }
             Some(_) => {}
-            None if self.enabled && (step % self.plain_every == 0 || step == self.total) => {
+            None if self.enabled
+                && (step.is_multiple_of(self.plain_every) || step == self.total) =>
+            {
                 let eta = if sps > 0.0 {
                     (self.total - step) as f64 / sps
                 } else {

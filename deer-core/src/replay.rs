@@ -222,13 +222,15 @@ impl ReplayBuffer {
         std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
     }
 
-    /// Reads a buffer [`ReplayBuffer::save`] wrote. A file that is not one, or whose sizes
-    /// disagree with `obs_dim`/`action_dim`, is an error naming the file.
-    pub fn load(path: &Path, obs_dim: usize, action_dim: usize) -> Result<Self> {
+    /// Reads a buffer [`ReplayBuffer::save`] wrote, for an agent whose buffer has
+    /// `capacity` transitions of `obs_dim`/`action_dim` elements. A file that is not one, or
+    /// whose sizes disagree, is an error naming the file (checked before anything is
+    /// allocated).
+    pub fn load(path: &Path, capacity: usize, obs_dim: usize, action_dim: usize) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         let corrupt = |what: String| {
             Error::Other(format!(
-                "{}: not a replay buffer deer can read ({what})",
+                "{}: not a replay buffer this agent can read ({what})",
                 path.display()
             ))
         };
@@ -243,70 +245,78 @@ impl ReplayBuffer {
                 .and_then(|v| v.parse().ok())
                 .ok_or_else(|| corrupt(format!("metadata `{key}` missing or not a number")))
         };
-        let (capacity, next) = (number("capacity")?, number("next")?);
-        if number("obs_dim")? != obs_dim || number("action_dim")? != action_dim {
+        let sizes = (
+            number("capacity")?,
+            number("obs_dim")?,
+            number("action_dim")?,
+        );
+        if sizes != (capacity, obs_dim, action_dim) {
             return Err(corrupt(format!(
-                "it holds {}-d observations and {}-d actions, the agent has {obs_dim} and {action_dim}",
-                number("obs_dim")?,
-                number("action_dim")?
+                "it holds {} transitions of {}-d observations and {}-d actions, the agent \
+                 {capacity} of {obs_dim} and {action_dim}",
+                sizes.0, sizes.1, sizes.2
             )));
         }
-        let mut buffer = Self::new(capacity, obs_dim, action_dim)?;
+        let next = number("next")?;
+        let rows = tensors
+            .tensor("rewards")
+            .map_err(|e| corrupt(format!("column `rewards`: {e}")))?
+            .shape()
+            .first()
+            .copied()
+            .unwrap_or(0);
+        let ring_ok = if rows < capacity {
+            next == rows
+        } else {
+            rows == capacity && next < capacity
+        };
+        if !ring_ok {
+            return Err(corrupt(format!(
+                "ring position {next} with {rows} of {capacity} rows"
+            )));
+        }
         // `width` is `Some(w)` for `[rows, w]` columns and `None` for `[rows]` ones.
-        let column = |name: &str, dtype: Dtype, width: Option<usize>| -> Result<Vec<u8>> {
+        let column = |name: &str, dtype: Dtype, width: Option<usize>| -> Result<TensorView<'_>> {
             let view = tensors
                 .tensor(name)
                 .map_err(|e| corrupt(format!("column `{name}`: {e}")))?;
-            let shape = view.shape();
-            let rows = shape.first().copied().unwrap_or(0);
             let expected: Vec<usize> = std::iter::once(rows).chain(width).collect();
-            if view.dtype() != dtype || shape != expected.as_slice() || rows > capacity {
+            if view.dtype() != dtype || view.shape() != expected.as_slice() {
                 return Err(corrupt(format!(
-                    "column `{name}` is {:?} {shape:?}",
-                    view.dtype()
+                    "column `{name}` is {:?} {:?}, expected {dtype:?} {expected:?}",
+                    view.dtype(),
+                    view.shape()
                 )));
             }
-            Ok(view.data().to_vec())
+            Ok(view)
         };
-        let floats = |bytes: Vec<u8>| -> Vec<f32> {
-            bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect()
+        let mut buffer = Self::new(capacity, obs_dim, action_dim)?;
+        let floats = |view: TensorView<'_>, into: &mut [f32]| {
+            for (dst, c) in into.iter_mut().zip(view.data().chunks_exact(4)) {
+                *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            }
         };
-        let obs = floats(column("obs", Dtype::F32, Some(obs_dim))?);
-        let next_obs = floats(column("next_obs", Dtype::F32, Some(obs_dim))?);
-        let actions = floats(column("actions", Dtype::F32, Some(action_dim))?);
-        let rewards = floats(column("rewards", Dtype::F32, None)?);
-        let terminated = column("terminated", Dtype::U8, None)?;
-        let truncated = column("truncated", Dtype::U8, None)?;
-        let len = rewards.len();
-        let same_rows = obs.len() == len * obs_dim
-            && next_obs.len() == len * obs_dim
-            && actions.len() == len * action_dim
-            && terminated.len() == len
-            && truncated.len() == len;
-        let ring_ok = if len < capacity {
-            next == len
-        } else {
-            next < capacity
+        floats(column("obs", Dtype::F32, Some(obs_dim))?, &mut buffer.obs);
+        floats(
+            column("next_obs", Dtype::F32, Some(obs_dim))?,
+            &mut buffer.next_obs,
+        );
+        floats(
+            column("actions", Dtype::F32, Some(action_dim))?,
+            &mut buffer.actions,
+        );
+        floats(column("rewards", Dtype::F32, None)?, &mut buffer.rewards);
+        let flags = |view: TensorView<'_>, into: &mut [bool]| {
+            for (dst, &b) in into.iter_mut().zip(view.data()) {
+                *dst = b != 0;
+            }
         };
-        if !same_rows || !ring_ok {
-            return Err(corrupt(format!(
-                "columns of different lengths, or ring position {next} with {len} of {capacity} rows"
-            )));
-        }
-        buffer.obs[..obs.len()].copy_from_slice(&obs);
-        buffer.next_obs[..next_obs.len()].copy_from_slice(&next_obs);
-        buffer.actions[..actions.len()].copy_from_slice(&actions);
-        buffer.rewards[..len].copy_from_slice(&rewards);
-        for (dst, &src) in buffer.terminated.iter_mut().zip(&terminated) {
-            *dst = src != 0;
-        }
-        for (dst, &src) in buffer.truncated.iter_mut().zip(&truncated) {
-            *dst = src != 0;
-        }
-        buffer.len = len;
+        flags(
+            column("terminated", Dtype::U8, None)?,
+            &mut buffer.terminated,
+        );
+        flags(column("truncated", Dtype::U8, None)?, &mut buffer.truncated);
+        buffer.len = rows;
         buffer.next = next;
         Ok(buffer)
     }
@@ -363,7 +373,7 @@ mod tests {
             )
             .unwrap();
             buf.save(&path).unwrap();
-            let back = ReplayBuffer::load(&path, 2, 1).unwrap();
+            let back = ReplayBuffer::load(&path, 4, 2, 1).unwrap();
             assert_eq!(
                 format!("{back:?}"),
                 format!("{buf:?}"),
@@ -371,14 +381,11 @@ mod tests {
                 k + 1
             );
         }
-        assert!(
-            ReplayBuffer::load(&path, 3, 1)
-                .unwrap_err()
-                .to_string()
-                .contains("3 and 1")
-        );
+        let err = ReplayBuffer::load(&path, 4, 3, 1).unwrap_err().to_string();
+        assert!(err.contains("the agent 4 of 3 and 1"), "{err}");
+        assert!(ReplayBuffer::load(&path, usize::MAX, 2, 1).is_err());
         std::fs::write(&path, b"not safetensors").unwrap();
-        let err = ReplayBuffer::load(&path, 2, 1).unwrap_err().to_string();
+        let err = ReplayBuffer::load(&path, 4, 2, 1).unwrap_err().to_string();
         assert!(err.contains("not a replay buffer"), "{err}");
     }
 

@@ -60,6 +60,28 @@ impl RunDir {
         &self.path
     }
 
+    /// Locks the folder for this process (`run.lock`, an OS file lock, released when the
+    /// returned file is dropped or the process ends, however it ends), so that two
+    /// processes never write one run: a second `deer resume` of a running run is an error.
+    pub fn lock(&self) -> Result<std::fs::File> {
+        let path = self.path.join("run.lock");
+        let file = std::fs::File::options()
+            .create(true)
+            .write(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => Ok(file),
+            Err(std::fs::TryLockError::WouldBlock) => Err(Error::Other(format!(
+                "{} is in use by another deer process (it holds {}); wait for that one to end",
+                self.path.display(),
+                path.display()
+            ))),
+            Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
+        }
+    }
+
     /// `spec.toml`: the fully resolved spec.
     pub fn spec_path(&self) -> PathBuf {
         self.path.join("spec.toml")

@@ -84,11 +84,42 @@ struct TrainerState {
     /// Every evaluation so far.
     evals: Vec<EvalResult>,
     /// The last update's metrics (logged again at the next `log_every` step).
+    #[serde(with = "lossless_metrics")]
     last_update: Metrics,
     /// Wall-clock seconds of the sessions before.
     wall_seconds: f64,
     /// Whether it was taken at an episode boundary (so can be resumed exactly).
     at_episode_end: bool,
+    /// The length of `metrics.csv` then; a resumed run cuts the file back to it.
+    metrics_bytes: u64,
+}
+
+/// [`Metrics`] in JSON with each value as its shortest round-trip text (`"0.1"`, `"NaN"`,
+/// `"inf"`): JSON numbers hold neither non-finite values nor, in every reader, all bits.
+mod lossless_metrics {
+    use serde::de::Error as _;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::agent::Metrics;
+
+    pub fn serialize<S: Serializer>(metrics: &Metrics, s: S) -> Result<S::Ok, S::Error> {
+        let texts: Vec<(&str, String)> = metrics
+            .iter()
+            .map(|(k, v)| (k.as_str(), format!("{v:?}")))
+            .collect();
+        texts.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Metrics, D::Error> {
+        let texts: Vec<(String, String)> = Vec::deserialize(d)?;
+        texts
+            .into_iter()
+            .map(|(k, t)| match t.parse::<f64>() {
+                Ok(v) => Ok((k, v)),
+                Err(e) => Err(D::Error::custom(format!("metric `{k}` = `{t}`: {e}"))),
+            })
+            .collect()
+    }
 }
 
 /// The file the trainer's counters go in, inside the checkpoint folder.
@@ -112,6 +143,7 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
         return Err(Error::Other("interrupted before the run started".into()));
     }
     let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
+    let _lock = run_dir.lock()?;
     let state = LoopState::new(&run_dir, TrainerState::default());
     let setup = RunDir::write_atomic(&run_dir.spec_path(), resolved.as_bytes())
         .and_then(|()| MetricsWriter::create(&run_dir.metrics_path()));
@@ -138,6 +170,7 @@ pub fn resume(
     total_steps: Option<u64>,
 ) -> Result<RunOutcome> {
     let run = RunDir::open(run_dir)?;
+    let _lock = run.lock()?;
     let mut spec = RunSpec::from_file(&run.spec_path())?;
     let (checkpoint, saved, done) = resume_point(&run)?;
     if let Some(total) = total_steps {
@@ -164,7 +197,7 @@ pub fn resume(
     if total_steps.is_some() {
         RunDir::write_atomic(&run.spec_path(), spec.to_toml()?.as_bytes())?;
     }
-    let metrics = MetricsWriter::resume(&run.metrics_path(), saved.steps)?;
+    let metrics = MetricsWriter::resume(&run.metrics_path(), saved.metrics_bytes)?;
     let state = LoopState::new(&run, saved);
     drive(&spec, components, first, state, metrics, options)
 }
@@ -174,26 +207,35 @@ pub fn resume(
 /// with the steps the latest checkpoint has done.
 fn resume_point(run: &RunDir) -> Result<(PathBuf, TrainerState, u64)> {
     let latest = run.checkpoint_path();
-    let state_path = latest.join(TRAINER_STATE_FILE);
-    if !state_path.is_file() {
-        return Err(Error::Other(format!(
-            "{} has no checkpoint to resume from (no {}); a run writes one at its first \
-             episode end after `checkpoint_every` steps, on Ctrl-C and at its end",
-            run.path().display(),
-            state_path.display()
-        )));
-    }
-    let saved = read_trainer_state(&latest)?;
+    // Mid-swap, the last good checkpoint is `checkpoint.old`.
+    let (latest, saved) = match read_trainer_state(&latest) {
+        Ok(saved) => (latest, saved),
+        Err(e) => {
+            let old = latest.with_extension("old");
+            match read_trainer_state(&old) {
+                Ok(saved) => (old, saved),
+                Err(_) if !latest.exists() => {
+                    return Err(Error::Other(format!(
+                        "{} has no checkpoint to resume from (no {}); a run writes one at \
+                         its first episode end after `checkpoint_every` steps, when stopped \
+                         and at its end",
+                        run.path().display(),
+                        latest.display()
+                    )));
+                }
+                Err(_) => return Err(e),
+            }
+        }
+    };
     let done = saved.steps;
     if saved.at_episode_end {
         return Ok((latest, saved, done));
     }
     let earlier = run.resume_path();
-    if earlier.join(TRAINER_STATE_FILE).is_file() {
-        let state = read_trainer_state(&earlier)?;
-        if state.at_episode_end {
-            return Ok((earlier, state, done));
-        }
+    if let Ok(state) = read_trainer_state(&earlier)
+        && state.at_episode_end
+    {
+        return Ok((earlier, state, done));
     }
     Err(Error::Other(format!(
         "the checkpoint in {} was taken at step {}, in the middle of an episode, and no \
@@ -255,6 +297,7 @@ impl Default for TrainerState {
             last_update: Metrics::new(),
             wall_seconds: 0.0,
             at_episode_end: true,
+            metrics_bytes: 0,
         }
     }
 }
@@ -294,11 +337,12 @@ impl LoopState {
         }
     }
 
-    /// The counters as a checkpoint records them.
-    fn snapshot(&self, at_episode_end: bool) -> TrainerState {
+    /// The counters as a checkpoint records them, with the metrics file's length then.
+    fn snapshot(&self, at_episode_end: bool, metrics_bytes: u64) -> TrainerState {
         TrainerState {
             wall_seconds: self.wall_seconds(),
             at_episode_end,
+            metrics_bytes,
             ..self.counters.clone()
         }
     }
@@ -415,28 +459,21 @@ fn run_loop(
             }
             metrics.log(step, "time/sps", state.sps())?;
         }
+        let last = step == settings.total_steps;
         let eval_due = spec.eval.every > 0 && step % spec.eval.every == 0;
-        if eval_due || step == settings.total_steps {
+        if eval_due {
             let result = evaluate(spec, &mut eval_env, encoder.as_mut(), agent.as_mut(), step)?;
-            metrics.log(step, "eval/return_mean", result.mean)?;
-            metrics.log(step, "eval/return_std", result.std)?;
-            metrics.flush()?;
-            progress.println(&format!(
-                "step {step}: eval return {:.1} ± {:.1} over {} episodes",
-                result.mean,
-                result.std,
-                result.returns.len()
-            ));
-            state.counters.evals.push(result);
+            log_eval(result, state, metrics, progress)?;
         }
         checkpoint_pending |=
             settings.checkpoint_every > 0 && step % settings.checkpoint_every == 0;
-        let session_steps = step - state.first_step;
-        if !stopping
-            && step < settings.total_steps
-            && (stop_requested(options.stop.as_deref())
-                || options.stop_after.is_some_and(|n| session_steps >= n))
-        {
+        let stop_wanted = |state: &LoopState| {
+            stop_requested(options.stop.as_deref())
+                || options
+                    .stop_after
+                    .is_some_and(|n| step - state.first_step >= n)
+        };
+        if !stopping && !last && stop_wanted(state) {
             stopping = true;
             if !episode_ended {
                 progress.println(&format!(
@@ -445,16 +482,22 @@ fn run_loop(
                 ));
             }
         }
-        let last = step == settings.total_steps;
-        if episode_ended && (checkpoint_pending || stopping || last) || last {
-            metrics.flush()?;
-            save_checkpoint(
-                agent.as_ref(),
-                encoder.as_ref(),
-                &state.run_dir,
-                &state.snapshot(episode_ended),
-            )?;
+        if episode_ended && (checkpoint_pending || stopping || last) {
+            let counters = state.snapshot(true, metrics.flushed_len()?);
+            save_checkpoint(agent.as_ref(), encoder.as_ref(), &state.run_dir, &counters)?;
             checkpoint_pending = false;
+            // A stop asked for while saving is served at this episode end.
+            stopping |= !last && stop_wanted(state);
+        }
+        if last && !eval_due {
+            // The closing evaluation comes after the episode-end checkpoint, so that a run
+            // extended from it (`--total-steps`) does not count it.
+            let result = evaluate(spec, &mut eval_env, encoder.as_mut(), agent.as_mut(), step)?;
+            log_eval(result, state, metrics, progress)?;
+        }
+        if last && !episode_ended {
+            let counters = state.snapshot(false, metrics.flushed_len()?);
+            save_checkpoint(agent.as_ref(), encoder.as_ref(), &state.run_dir, &counters)?;
         }
         progress.update(
             step,
@@ -491,6 +534,27 @@ fn encode(encoder: &mut dyn Encoder, info: &InfoState) -> Result<Vec<f32>> {
     Ok(h)
 }
 
+/// Records an evaluation in the metrics, the progress output and the counters.
+fn log_eval(
+    result: EvalResult,
+    state: &mut LoopState,
+    metrics: &mut MetricsWriter,
+    progress: &Progress,
+) -> Result<()> {
+    metrics.log(result.step, "eval/return_mean", result.mean)?;
+    metrics.log(result.step, "eval/return_std", result.std)?;
+    metrics.flush()?;
+    progress.println(&format!(
+        "step {}: eval return {:.1} ± {:.1} over {} episodes",
+        result.step,
+        result.mean,
+        result.std,
+        result.returns.len()
+    ));
+    state.counters.evals.push(result);
+    Ok(())
+}
+
 /// Runs the spec's deterministic evaluation episodes; the same seeds every time, so
 /// evaluations along a run are comparable.
 fn evaluate(
@@ -525,8 +589,8 @@ fn stop_requested(stop: Option<&AtomicBool>) -> bool {
 }
 
 /// Writes the checkpoint (agent, encoder, the trainer's counters) into `checkpoint.tmp`,
-/// then swaps it in; a crash while saving leaves the previous checkpoint as `checkpoint`
-/// (or, mid-swap, `checkpoint.old`).
+/// syncs it to disk, then swaps it in: a crash leaves the previous checkpoint as
+/// `checkpoint` or, mid-swap, as `checkpoint.old` (where [`resume`] also looks).
 fn save_checkpoint(
     agent: &dyn Agent,
     encoder: &dyn Encoder,
@@ -543,26 +607,56 @@ fn save_checkpoint(
     let json = serde_json::to_vec_pretty(counters).map_err(|e| Error::Other(e.to_string()))?;
     let state_path = tmp.join(TRAINER_STATE_FILE);
     std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
+    sync_tree(&tmp)?;
     let resume_dir = run_dir.resume_path();
     let old = final_dir.with_extension("old");
     if final_dir.exists() {
         // A mid-episode checkpoint keeps the episode-end one before it to resume from.
         let keep = !counters.at_episode_end
             && read_trainer_state(&final_dir).is_ok_and(|s| s.at_episode_end);
-        let (from, to) = if keep {
-            remove_dir_if_present(&resume_dir)?;
-            (&final_dir, &resume_dir)
-        } else {
-            (&final_dir, &old)
-        };
-        std::fs::rename(from, to).map_err(|e| Error::io(from, e))?;
+        let to = if keep { &resume_dir } else { &old };
+        remove_dir_if_present(to)?;
+        rename(&final_dir, to)?;
     }
-    std::fs::rename(&tmp, &final_dir).map_err(|e| Error::io(&final_dir, e))?;
+    rename(&tmp, &final_dir)?;
+    sync_dir(run_dir.path())?;
     remove_dir_if_present(&old)?;
     if counters.at_episode_end {
         remove_dir_if_present(&resume_dir)?;
     }
     Ok(())
+}
+
+fn rename(from: &Path, to: &Path) -> Result<()> {
+    std::fs::rename(from, to).map_err(|e| {
+        Error::Other(format!(
+            "cannot rename {} to {}: {e}",
+            from.display(),
+            to.display()
+        ))
+    })
+}
+
+/// Flushes every file under `dir`, and `dir` itself, to disk.
+fn sync_tree(dir: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let path = entry.map_err(|e| Error::io(dir, e))?.path();
+        if path.is_dir() {
+            sync_tree(&path)?;
+        } else {
+            std::fs::File::open(&path)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| Error::io(&path, e))?;
+        }
+    }
+    sync_dir(dir)
+}
+
+/// Flushes a folder's entries (renames into it) to disk.
+fn sync_dir(dir: &Path) -> Result<()> {
+    std::fs::File::open(dir)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| Error::io(dir, e))
 }
 
 fn remove_dir_if_present(dir: &Path) -> Result<()> {

@@ -62,7 +62,7 @@ impl Env for FailingEnv {
             obs: vec![0.0],
             reward: 1.0,
             terminated: false,
-            truncated: self.t % 10 == 0,
+            truncated: self.t.is_multiple_of(10),
         })
     }
 }
@@ -371,5 +371,42 @@ fn resuming_without_a_good_checkpoint_is_a_clear_error() {
     assert!(
         err.to_string().contains("no checkpoint to resume from"),
         "{err}"
+    );
+}
+
+#[test]
+fn a_run_ending_at_an_episode_end_extends_exactly_and_is_locked_while_it_runs() {
+    // No delay and 20-step episodes: the 100th step ends an episode; evaluations every 30
+    // steps, so the closing one at step 100 is not one a longer run would have.
+    let text = INDEX_SPEC.replace(
+        "type = \"random_dropping\"\nd_i = 1\nd_m = 2\nmu = 0.3",
+        "type = \"constant\"\ndelay = 0",
+    );
+    let mut spec = RunSpec::from_toml_str(&text, "index.toml").unwrap();
+    spec.eval.every = 30;
+    let dir = tempfile::tempdir().unwrap();
+    let short = train(&spec, &options(&dir.path().join("short"))).unwrap();
+    assert_eq!(
+        short.summary.evals.len(),
+        4,
+        "30, 60, 90 and the closing 100"
+    );
+    let run = deer_core::run_dir::RunDir::open(&short.run_dir).unwrap();
+    let lock = run.lock().unwrap();
+    let err =
+        deer_core::trainer::resume(&short.run_dir, &options(dir.path()), Some(120)).unwrap_err();
+    assert!(
+        err.to_string().contains("in use by another deer process"),
+        "{err}"
+    );
+    drop(lock);
+    let longer =
+        deer_core::trainer::resume(&short.run_dir, &options(dir.path()), Some(120)).unwrap();
+    spec.train.total_steps = 120;
+    let planned = train(&spec, &options(&dir.path().join("planned"))).unwrap();
+    assert_eq!(longer.summary.evals, planned.summary.evals);
+    assert_eq!(
+        metrics_without_timings(&longer.run_dir),
+        metrics_without_timings(&planned.run_dir)
     );
 }

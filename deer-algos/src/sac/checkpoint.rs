@@ -66,15 +66,12 @@ pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
     let state: ScalarState = serde_json::from_str(&text)
         .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
-    let buffer = ReplayBuffer::load(&dir.join(REPLAY_FILE), sac.obs_dim, sac.action_dim)?;
-    if buffer.capacity() != sac.spec.buffer_size {
-        return Err(Error::Other(format!(
-            "{}: a replay buffer of capacity {}, but the spec's buffer_size is {}",
-            dir.join(REPLAY_FILE).display(),
-            buffer.capacity(),
-            sac.spec.buffer_size
-        )));
-    }
+    let buffer = ReplayBuffer::load(
+        &dir.join(REPLAY_FILE),
+        sac.spec.buffer_size,
+        sac.obs_dim,
+        sac.action_dim,
+    )?;
     let mut actor = sac.actor.clone();
     let mut critic = sac.critic.clone();
     let mut target = sac.target.clone();

@@ -102,14 +102,18 @@ impl SacSpec {
                 return bad(format!("{name} = {v} must be in [{lo}, {hi}]"));
             }
         }
-        for (name, v) in [
-            ("policy_lr", self.policy_lr),
-            ("q_lr", self.q_lr),
-            ("alpha", self.alpha),
-        ] {
+        for (name, v) in [("policy_lr", self.policy_lr), ("q_lr", self.q_lr)] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(format!("{name} = {v} must be finite and non-negative"));
             }
+        }
+        let alpha_ok = self.alpha.is_finite() && self.alpha > 0.0;
+        if !self.autotune && !alpha_ok {
+            return bad(format!(
+                "alpha = {} must be finite and positive (the agent keeps log α; for \
+                 practically no entropy bonus use a tiny value such as 1e-8)",
+                self.alpha
+            ));
         }
         Ok(())
     }

@@ -86,7 +86,7 @@ impl Noise {
         let next = sac.noise(n, &plain);
         // `update_on` counts this update first: the actor steps on every
         // `policy_frequency`-th update, as CleanRL's `global_step % policy_frequency == 0`.
-        let actor_steps = if (sac.updates + 1) % sac.spec.policy_frequency as u64 == 0 {
+        let actor_steps = if (sac.updates + 1).is_multiple_of(sac.spec.policy_frequency as u64) {
             (0..sac.spec.policy_frequency)
                 .map(|_| (sac.noise(n, &train), sac.noise(n, &plain)))
                 .collect()
@@ -267,14 +267,18 @@ pub fn update_on(sac: &mut Sac, batch: MinibatchTensors, noise: Noise) -> Result
         }
     }
 
-    if sac.updates % sac.spec.target_network_frequency as u64 == 0 {
+    if sac
+        .updates
+        .is_multiple_of(sac.spec.target_network_frequency as u64)
+    {
         let tau = sac.spec.tau as f32;
         sac.target.polyak_from(&sac.critic, tau);
     }
-    if !losses.qf1.is_finite() || !losses.qf2.is_finite() {
+    let actor_finite = losses.actor.is_none_or(f32::is_finite) && sac.log_alpha.is_finite();
+    if !losses.qf1.is_finite() || !losses.qf2.is_finite() || !actor_finite {
         return Err(Error::Other(format!(
-            "sac: the critic loss diverged (qf1 {}, qf2 {}) after {} updates",
-            losses.qf1, losses.qf2, sac.updates
+            "sac: the losses diverged (qf1 {}, qf2 {}, actor {:?}, log α {}) after {} updates",
+            losses.qf1, losses.qf2, losses.actor, sac.log_alpha, sac.updates
         )));
     }
     Ok(losses)
