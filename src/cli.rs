@@ -50,7 +50,7 @@ enum Command {
     /// Continue a stopped run (Ctrl-C, --stop-after, a crash) from its checkpoint, exactly as
     /// if it had not stopped, in its own folder.
     Resume {
-        /// The run's folder, e.g. `runs/pendulum__sac__constant4__s1`.
+        /// The run's folder, e.g. `runs/pendulum__sac-augmented__const4__s1`.
         run_dir: PathBuf,
         /// Train to this many steps in all instead of the spec's `total_steps`.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]

@@ -15,5 +15,5 @@ fn the_readme_run_spec_parses_and_builds() {
     assert_eq!(blocks.len(), 1, "one run spec example in the README");
     let spec = RunSpec::from_toml_str(blocks[0], "README.md").unwrap();
     spec.build().unwrap();
-    assert_eq!(spec.run_name(), "pendulum__random__rd2-4-0.4__s1");
+    assert_eq!(spec.run_name(), "pendulum__random-augmented__rd2-4-0.4__s1");
 }

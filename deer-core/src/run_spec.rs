@@ -237,14 +237,22 @@ impl RunSpec {
         Ok(())
     }
 
-    /// The run's name, `{env}__{agent}__{delay}__s{seed}`, safe as a folder name: each
+    /// The run's name, `{env}__{agent}__{delay}__s{seed}` (the agent as `{agent}-{encoder}`
+    /// unless the encoder is `identity`, e.g. `sac-augmented`), safe as a folder name: each
     /// label keeps only letters, digits and `.-_+` (others become `_`) and at most 60
     /// characters.
     pub fn run_name(&self) -> String {
+        let encoder = self.encoder.label();
+        // The encoder is named unless it is the identity: `sac-augmented` is SACAS.
+        let agent = if encoder == "identity" {
+            self.agent.label()
+        } else {
+            format!("{}-{encoder}", self.agent.label())
+        };
         format!(
             "{}__{}__{}__s{}",
             file_safe(&self.env.label()),
-            file_safe(&self.agent.label()),
+            file_safe(&agent),
             file_safe(&self.delay.model.label()),
             self.seed
         )

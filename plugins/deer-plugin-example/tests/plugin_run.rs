@@ -54,7 +54,7 @@ fn a_run_spec_using_both_plugins_trains_from_toml() {
     assert!(
         outcome
             .run_dir
-            .ends_with("pendulum__random__markov1-2-4__s11")
+            .ends_with("pendulum__random-pending_mean__markov1-2-4__s11")
     );
     // Pendulum-v1 returns lie in [-16.27 * 200, 0].
     let ret = outcome.summary.final_eval_return.unwrap();
