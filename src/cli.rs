@@ -65,6 +65,18 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
         threads: Option<u64>,
     },
+    /// Collect an offline dataset of undelayed episodes (random actions, a trained agent)
+    /// from a dataset spec, as a safetensors trajectory file.
+    Collect {
+        /// The dataset spec (TOML), e.g. `configs/datasets/pendulum-mimic.toml`.
+        spec: PathBuf,
+        /// Where to write the dataset (default `datasets/<spec name>.safetensors`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Validate a run spec: parse it and build every component, without running.
     Check {
         /// The run spec (TOML).
@@ -174,6 +186,9 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
             stop_after,
             threads,
         } => in_pool(threads, || resume(&run_dir, total_steps, quiet, stop_after)),
+        Command::Collect { spec, out, quiet } => {
+            collect(&spec, out, quiet).map(|()| ExitCode::SUCCESS)
+        }
         Command::Check { spec } => check(&spec).map(|()| ExitCode::SUCCESS),
         Command::List => list().map(|()| ExitCode::SUCCESS),
         Command::DelayTrace { spec, steps, seed } => {
@@ -235,6 +250,47 @@ fn run(
     let options = train_options(runs_dir, quiet, stop_after);
     let outcome = trainer::train(&spec, &options).map_err(|e| e.with_origin(&origin(spec_path)))?;
     report(&outcome, spec.train.total_steps, &options)
+}
+
+/// Collects the dataset `spec_path` describes and writes it to `out`.
+fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result<()> {
+    let spec = crate::DatasetSpec::from_file(spec_path)?;
+    let out = match out {
+        Some(path) => path,
+        None => {
+            let stem = spec_path.file_stem().map_or_else(
+                || "dataset".to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            );
+            PathBuf::from("datasets").join(format!("{stem}.safetensors"))
+        }
+    };
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    }
+    let data = spec
+        .collect(!quiet)
+        .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
+    data.save(&out)?;
+    let mut lines = vec![format!(
+        "{}: {} episodes, {} steps",
+        out.display(),
+        data.episodes(),
+        data.steps()
+    )];
+    let mut episodes = data.iter();
+    for source in &spec.sources {
+        let returns: Vec<f64> = episodes
+            .by_ref()
+            .take(usize::try_from(source.episodes()).unwrap_or(usize::MAX))
+            .map(|e| e.episode_return())
+            .collect();
+        if !returns.is_empty() {
+            let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+            lines.push(format!("  {}: mean return {mean:.2}", source.describe()));
+        }
+    }
+    print_lines(lines)
 }
 
 /// Continues a stopped run; exits as [`run`] does.

@@ -290,3 +290,64 @@ fn a_run_stopped_with_stop_after_resumes_to_the_same_numbers() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(stderr(&out).contains("train longer"), "{}", stderr(&out));
 }
+
+#[test]
+fn collect_mixes_random_and_checkpoint_episodes_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("expert.toml"),
+        "seed = 4\n[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 0\n\
+         [agent]\ntype = \"random\"\n[train]\ntotal_steps = 400\n[eval]\nevery = 0\nepisodes = 1\n",
+    )
+    .unwrap();
+    let out = deer(&["run", "expert.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    std::fs::write(
+        dir.path().join("data.toml"),
+        "seed = 1\n[env]\ntype = \"pendulum\"\n[[sources]]\npolicy = \"random\"\nepisodes = 3\n\
+         [[sources]]\npolicy = \"checkpoint\"\nrun = \"runs/pendulum__random__const0__s4\"\n\
+         episodes = 2\n",
+    )
+    .unwrap();
+    let out = deer(&["collect", "data.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(
+        text.starts_with("datasets/data.safetensors: 5 episodes, 1000 steps"),
+        "{text}"
+    );
+    assert!(text.contains("checkpoint runs/pendulum__random__const0__s4 x2: mean return"));
+    let path = dir.path().join("datasets/data.safetensors");
+    let data = deer::Trajectories::load(&path).unwrap();
+    assert_eq!(
+        (data.episodes(), data.steps(), data.obs_dim()),
+        (5, 1000, 3)
+    );
+    assert!(data.metadata["env"].contains("pendulum"));
+    let out = deer(
+        &[
+            "collect",
+            "data.toml",
+            "--quiet",
+            "--out",
+            "again.safetensors",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let again = deer::Trajectories::load(&dir.path().join("again.safetensors")).unwrap();
+    assert!(again == data, "the same spec collected different episodes");
+    // A misspelt policy is a usage error naming the file.
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        "[env]\ntype = \"pendulum\"\n[[sources]]\npolicy = \"expret\"\nepisodes = 3\n",
+    )
+    .unwrap();
+    let out = deer(&["collect", "bad.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("bad.toml") && stderr(&out).contains("expret"),
+        "{}",
+        stderr(&out)
+    );
+}

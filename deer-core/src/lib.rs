@@ -1,11 +1,12 @@
 //! deer's backend-free core: spaces, environments, delay models and the delayed-env
 //! wrapper, information states, the encoder and agent traits, specs and their registry,
-//! the replay buffer and the training loop.
+//! the replay buffer, the training loop, and offline trajectory datasets.
 //!
 //! This crate has no neural-network dependency: an env or delay plugin built on it
 //! compiles in seconds. See `ARCHITECTURE.md` at the repository root for the map.
 
 pub mod agent;
+pub mod dataset_spec;
 pub mod delay;
 pub mod delayed_env;
 pub mod encoder;
@@ -25,11 +26,14 @@ pub mod run_spec;
 pub mod space;
 pub mod spec;
 pub mod spec_file;
+pub mod tensor_file;
 pub mod time_limit;
 pub mod trace;
 pub mod trainer;
+pub mod trajectories;
 
 pub use agent::{ActMode, Agent, AgentContext, Metrics, Transition};
+pub use dataset_spec::{DatasetSpec, SourceSpec};
 pub use delay::{DelayEvent, DelayModel};
 pub use delayed_env::{DelayedEnv, DelayedStep, FillPolicy};
 pub use encoder::{Encoder, EncoderContext};
@@ -40,6 +44,7 @@ pub use run_spec::RunSpec;
 pub use space::BoxSpace;
 pub use spec::{AgentSpec, DelaySpec, EncoderSpec, EnvSpec, GymnasiumEquivalent};
 pub use time_limit::TimeLimit;
+pub use trajectories::Trajectories;
 
 #[doc(hidden)]
 pub use inventory;

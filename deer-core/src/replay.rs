@@ -1,12 +1,12 @@
 //! [`ReplayBuffer`]: a fixed-capacity ring of transitions for off-policy agents.
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use rand::Rng;
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::error::{Error, Result};
+use crate::tensor_file::{self, Column, TensorFile};
 
 /// The `format` metadata value of a saved buffer.
 const FORMAT: &str = "deer-replay-v1";
@@ -169,57 +169,22 @@ impl ReplayBuffer {
     /// sizes in the metadata), so that [`ReplayBuffer::load`] gives back this buffer.
     pub fn save(&self, path: &Path) -> Result<()> {
         let (n, o, a) = (self.len, self.obs_dim, self.action_dim);
-        let f32_bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
-        let bool_bytes = |v: &[bool]| v.iter().map(|&b| u8::from(b)).collect::<Vec<u8>>();
         let columns = [
-            ("obs", Dtype::F32, vec![n, o], f32_bytes(&self.obs[..n * o])),
-            (
-                "next_obs",
-                Dtype::F32,
-                vec![n, o],
-                f32_bytes(&self.next_obs[..n * o]),
-            ),
-            (
-                "actions",
-                Dtype::F32,
-                vec![n, a],
-                f32_bytes(&self.actions[..n * a]),
-            ),
-            (
-                "rewards",
-                Dtype::F32,
-                vec![n],
-                f32_bytes(&self.rewards[..n]),
-            ),
-            (
-                "terminated",
-                Dtype::U8,
-                vec![n],
-                bool_bytes(&self.terminated[..n]),
-            ),
-            (
-                "truncated",
-                Dtype::U8,
-                vec![n],
-                bool_bytes(&self.truncated[..n]),
-            ),
+            Column::f32("obs", vec![n, o], &self.obs[..n * o]),
+            Column::f32("next_obs", vec![n, o], &self.next_obs[..n * o]),
+            Column::f32("actions", vec![n, a], &self.actions[..n * a]),
+            Column::f32("rewards", vec![n], &self.rewards[..n]),
+            Column::flags("terminated", vec![n], &self.terminated[..n]),
+            Column::flags("truncated", vec![n], &self.truncated[..n]),
         ];
-        let mut views = Vec::with_capacity(columns.len());
-        for (name, dtype, shape, bytes) in &columns {
-            let view = TensorView::new(*dtype, shape.clone(), bytes)
-                .map_err(|e| Error::Other(format!("replay buffer column `{name}`: {e}")))?;
-            views.push((*name, view));
-        }
-        let metadata = HashMap::from([
+        let metadata = BTreeMap::from([
             ("format".to_string(), FORMAT.to_string()),
             ("capacity".to_string(), self.capacity.to_string()),
             ("next".to_string(), self.next.to_string()),
             ("obs_dim".to_string(), o.to_string()),
             ("action_dim".to_string(), a.to_string()),
         ]);
-        let bytes = safetensors::serialize(views, Some(metadata))
-            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
-        std::fs::write(path, bytes).map_err(|e| Error::io(path, e))
+        tensor_file::write(path, &columns, &metadata)
     }
 
     /// Reads a buffer [`ReplayBuffer::save`] wrote, for an agent whose buffer has
@@ -227,95 +192,38 @@ impl ReplayBuffer {
     /// whose sizes disagree, is an error naming the file (checked before anything is
     /// allocated).
     pub fn load(path: &Path, capacity: usize, obs_dim: usize, action_dim: usize) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let corrupt = |what: String| {
-            Error::Other(format!(
-                "{}: not a replay buffer this agent can read ({what})",
-                path.display()
-            ))
-        };
-        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let tensors = SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let meta = header.metadata().clone().unwrap_or_default();
-        if meta.get("format").map(String::as_str) != Some(FORMAT) {
-            return Err(corrupt(format!("no `format = {FORMAT}` metadata")));
-        }
-        let number = |key: &str| -> Result<usize> {
-            meta.get(key)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| corrupt(format!("metadata `{key}` missing or not a number")))
-        };
+        let file = TensorFile::read(path, FORMAT, "a replay buffer")?;
         let sizes = (
-            number("capacity")?,
-            number("obs_dim")?,
-            number("action_dim")?,
+            file.number("capacity")?,
+            file.number("obs_dim")?,
+            file.number("action_dim")?,
         );
         if sizes != (capacity, obs_dim, action_dim) {
-            return Err(corrupt(format!(
+            return Err(file.corrupt(&format!(
                 "it holds {} transitions of {}-d observations and {}-d actions, the agent \
                  {capacity} of {obs_dim} and {action_dim}",
                 sizes.0, sizes.1, sizes.2
             )));
         }
-        let next = number("next")?;
-        let rows = tensors
-            .tensor("rewards")
-            .map_err(|e| corrupt(format!("column `rewards`: {e}")))?
-            .shape()
-            .first()
-            .copied()
-            .unwrap_or(0);
+        let next = file.number("next")?;
+        let rows = file.shape("rewards")?.first().copied().unwrap_or(0);
         let ring_ok = if rows < capacity {
             next == rows
         } else {
             rows == capacity && next < capacity
         };
         if !ring_ok {
-            return Err(corrupt(format!(
+            return Err(file.corrupt(&format!(
                 "ring position {next} with {rows} of {capacity} rows"
             )));
         }
-        // `width` is `Some(w)` for `[rows, w]` columns and `None` for `[rows]` ones.
-        let column = |name: &str, dtype: Dtype, width: Option<usize>| -> Result<TensorView<'_>> {
-            let view = tensors
-                .tensor(name)
-                .map_err(|e| corrupt(format!("column `{name}`: {e}")))?;
-            let expected: Vec<usize> = std::iter::once(rows).chain(width).collect();
-            if view.dtype() != dtype || view.shape() != expected.as_slice() {
-                return Err(corrupt(format!(
-                    "column `{name}` is {:?} {:?}, expected {dtype:?} {expected:?}",
-                    view.dtype(),
-                    view.shape()
-                )));
-            }
-            Ok(view)
-        };
         let mut buffer = Self::new(capacity, obs_dim, action_dim)?;
-        let floats = |view: TensorView<'_>, into: &mut [f32]| {
-            for (dst, c) in into.iter_mut().zip(view.data().chunks_exact(4)) {
-                *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-            }
-        };
-        floats(column("obs", Dtype::F32, Some(obs_dim))?, &mut buffer.obs);
-        floats(
-            column("next_obs", Dtype::F32, Some(obs_dim))?,
-            &mut buffer.next_obs,
-        );
-        floats(
-            column("actions", Dtype::F32, Some(action_dim))?,
-            &mut buffer.actions,
-        );
-        floats(column("rewards", Dtype::F32, None)?, &mut buffer.rewards);
-        let flags = |view: TensorView<'_>, into: &mut [bool]| {
-            for (dst, &b) in into.iter_mut().zip(view.data()) {
-                *dst = b != 0;
-            }
-        };
-        flags(
-            column("terminated", Dtype::U8, None)?,
-            &mut buffer.terminated,
-        );
-        flags(column("truncated", Dtype::U8, None)?, &mut buffer.truncated);
+        file.f32s_into("obs", &[rows, obs_dim], &mut buffer.obs)?;
+        file.f32s_into("next_obs", &[rows, obs_dim], &mut buffer.next_obs)?;
+        file.f32s_into("actions", &[rows, action_dim], &mut buffer.actions)?;
+        file.f32s_into("rewards", &[rows], &mut buffer.rewards)?;
+        file.flags_into("terminated", &[rows], &mut buffer.terminated)?;
+        file.flags_into("truncated", &[rows], &mut buffer.truncated)?;
         buffer.len = rows;
         buffer.next = next;
         Ok(buffer)

@@ -125,7 +125,7 @@ mod lossless_metrics {
 /// The file the trainer's counters go in, inside the checkpoint folder.
 const TRAINER_STATE_FILE: &str = "trainer_state.json";
 /// The encoder's subfolder of the checkpoint folder.
-const ENCODER_DIR: &str = "encoder";
+pub const ENCODER_DIR: &str = "encoder";
 
 /// Builds the spec's components, creates the run folder and trains.
 ///

@@ -6,6 +6,8 @@
 //! pretraining and the shared NN blocks land here too.
 
 pub mod augmented;
+pub mod gru_seq2seq;
+pub mod info_state_dataset;
 pub mod nn;
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};

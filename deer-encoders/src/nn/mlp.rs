@@ -29,21 +29,38 @@ impl MlpConfig {
         sizes.push(self.output);
         let layers = sizes
             .windows(2)
-            .map(|w| {
-                let (fan_in, fan_out) = (w[0], w[1]);
-                let bound = 1.0 / (fan_in as f32).sqrt();
-                let mut uniform = |n: usize| -> Vec<f32> {
-                    (0..n).map(|_| rng.random_range(-bound..=bound)).collect()
-                };
-                let weight = matrix(uniform(fan_in * fan_out), fan_in, fan_out, device);
-                let bias = Tensor::from_data(TensorData::new(uniform(fan_out), [fan_out]), device);
-                Linear {
-                    weight: Param::from_tensor(weight),
-                    bias: Some(Param::from_tensor(bias)),
-                }
-            })
+            .map(|w| init_linear(w[0], w[1], rng, device))
             .collect();
         Mlp { layers }
+    }
+}
+
+/// A `fan_in → fan_out` linear layer initialised as PyTorch's `nn.Linear` (weights and bias
+/// uniform in `±1/sqrt(fan_in)`), drawn from `rng`.
+pub fn init_linear<R: Rng + ?Sized>(
+    fan_in: usize,
+    fan_out: usize,
+    rng: &mut R,
+    device: &Device,
+) -> Linear {
+    init_linear_with_bound(fan_in, fan_out, 1.0 / (fan_in as f32).sqrt(), rng, device)
+}
+
+/// A `fan_in → fan_out` linear layer with weights and bias uniform in `±bound`.
+pub fn init_linear_with_bound<R: Rng + ?Sized>(
+    fan_in: usize,
+    fan_out: usize,
+    bound: f32,
+    rng: &mut R,
+    device: &Device,
+) -> Linear {
+    let mut uniform =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-bound..=bound)).collect() };
+    let weight = matrix(uniform(fan_in * fan_out), fan_in, fan_out, device);
+    let bias = Tensor::from_data(TensorData::new(uniform(fan_out), [fan_out]), device);
+    Linear {
+        weight: Param::from_tensor(weight),
+        bias: Some(Param::from_tensor(bias)),
     }
 }
 

@@ -1,11 +1,13 @@
 //! The NN blocks shared by encoders and agents, on burn's `flex` CPU backend.
 //!
+//! * [`gru`]: a GRU cell with PyTorch's `nn.GRU` arithmetic and initialisation.
 //! * [`mlp`]: a ReLU multilayer perceptron with PyTorch's default initialisation.
 //! * [`adam`]: Adam settings with PyTorch's defaults, and a scalar Adam for SAC's α.
 //! * [`store`]: safetensors save/load of a module, in PyTorch's layout.
 //! * [`tensor`]: conversions between `Vec<f32>` and tensors, and the devices.
 
 pub mod adam;
+pub mod gru;
 pub mod mlp;
 pub mod store;
 pub mod tensor;

@@ -1,0 +1,337 @@
+//! [`DatasetSpec`]: how `deer collect` makes an offline dataset, episodes from several
+//! sources (random actions, a trained agent's checkpoint) mixed by count.
+//!
+//! ```toml
+//! seed = 0
+//! [env]
+//! type = "pendulum"
+//! [[sources]]
+//! policy = "random"
+//! episodes = 50
+//! [[sources]]
+//! policy = "checkpoint"
+//! run = "runs/pendulum__sac__const0__s1"   # a run folder with a checkpoint
+//! episodes = 5
+//! ```
+//!
+//! Episodes are collected undelayed, as the paper's pretraining data is. Episode `k` of
+//! source `j` resets the env with a seed derived from the spec's seed, `j` and `k`, so a
+//! spec reproduces its dataset.
+
+use std::path::{Path, PathBuf};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{ActMode, Agent};
+use crate::encoder::Encoder;
+use crate::env::Env;
+use crate::error::{Error, Result};
+use crate::info_state::InfoState;
+use crate::progress::Progress;
+use crate::registry::PluginKind;
+use crate::rng::derive_seed;
+use crate::run_dir::RunDir;
+use crate::run_spec::RunSpec;
+use crate::spec::EnvSpec;
+use crate::spec_file;
+use crate::trajectories::{Episode, Trajectories};
+
+/// A dataset: an env and the sources its episodes come from.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetSpec {
+    /// The root seed of the env resets and the random actions (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// The env the episodes are collected in (undelayed).
+    pub env: Box<dyn EnvSpec>,
+    /// Where the episodes come from, collected in this order.
+    pub sources: Vec<SourceSpec>,
+}
+
+/// Where some of a dataset's episodes come from; the `policy` key picks the kind.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "policy", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SourceSpec {
+    /// Actions uniform in the action space's bounds (the paper's random trajectories).
+    Random {
+        /// Episodes to collect.
+        episodes: u64,
+    },
+    /// A trained agent from a run folder's checkpoint (the paper's expert: SAC trained on
+    /// the undelayed env), acting through its own encoder on undelayed states.
+    Checkpoint {
+        /// The run folder, e.g. `runs/pendulum__sac__const0__s1` (relative paths are from
+        /// the working folder).
+        run: PathBuf,
+        /// Episodes to collect.
+        episodes: u64,
+        /// Use the agent's deterministic (mean) action; `false` samples from its
+        /// exploration policy (default true).
+        #[serde(default = "default_true")]
+        deterministic: bool,
+    },
+}
+
+fn default_true() -> bool {
+    true
+}
+
+impl SourceSpec {
+    /// The number of episodes this source adds.
+    pub fn episodes(&self) -> u64 {
+        match self {
+            SourceSpec::Random { episodes } | SourceSpec::Checkpoint { episodes, .. } => *episodes,
+        }
+    }
+
+    /// A label for the dataset's metadata, e.g. `random x50`.
+    pub fn describe(&self) -> String {
+        match self {
+            SourceSpec::Random { episodes } => format!("random x{episodes}"),
+            SourceSpec::Checkpoint { run, episodes, .. } => {
+                format!("checkpoint {} x{episodes}", run.display())
+            }
+        }
+    }
+}
+
+impl DatasetSpec {
+    /// Parses a dataset spec; `origin` names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
+        let spec: DatasetSpec =
+            spec_file::parse(text, origin, &[], &[(Some("env"), PluginKind::Env)])?;
+        if spec.sources.is_empty() {
+            return Err(Error::spec(format!(
+                "{origin}: a dataset needs at least one [[sources]] table"
+            )));
+        }
+        if spec.sources.iter().all(|s| s.episodes() == 0) {
+            return Err(Error::spec(format!(
+                "{origin}: every source has 0 episodes"
+            )));
+        }
+        Ok(spec)
+    }
+
+    /// Reads and parses a dataset spec file.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::spec(format!("cannot read the spec {}: {e}", path.display())))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Collects every source's episodes, in order, into one dataset whose metadata records
+    /// the env spec, the sources and the seed.
+    pub fn collect(&self, progress: bool) -> Result<Trajectories> {
+        let mut env = self.env.build()?;
+        let (obs_dim, action_dim) = (env.observation_space().dim(), env.action_space().dim());
+        let mut data = Trajectories::new(obs_dim, action_dim);
+        let total = self.sources.iter().map(SourceSpec::episodes).sum();
+        let bar = Progress::counting(total, progress, "episodes");
+        let start = std::time::Instant::now();
+        let mut done = 0;
+        for (j, source) in self.sources.iter().enumerate() {
+            let seed = derive_seed(self.seed, &format!("source{j}"));
+            let mut policy = SourcePolicy::new(source, &*env, seed)?;
+            for k in 0..source.episodes() {
+                let reset_seed = derive_seed(seed, &format!("episode{k}"));
+                collect_episode(env.as_mut(), &mut policy, reset_seed, &mut data)?;
+                done += 1;
+                bar.update(
+                    done,
+                    done as f64 / start.elapsed().as_secs_f64().max(1e-9),
+                    None,
+                );
+            }
+        }
+        bar.finish();
+        let env_toml = toml::to_string(&self.env)
+            .map_err(|e| Error::Other(format!("cannot write the env spec as TOML: {e}")))?;
+        data.metadata.insert("env".into(), env_toml);
+        let sources: Vec<String> = self.sources.iter().map(SourceSpec::describe).collect();
+        data.metadata.insert("sources".into(), sources.join(", "));
+        data.metadata.insert("seed".into(), self.seed.to_string());
+        Ok(data)
+    }
+}
+
+/// What chooses the actions of one source.
+enum SourcePolicy {
+    Random {
+        space: crate::space::BoxSpace,
+        rng: Box<ChaCha8Rng>,
+    },
+    Agent {
+        encoder: Box<dyn Encoder>,
+        agent: Box<dyn Agent>,
+        mode: ActMode,
+        action_dim: usize,
+    },
+}
+
+impl SourcePolicy {
+    fn new(source: &SourceSpec, env: &dyn Env, seed: u64) -> Result<Self> {
+        match source {
+            SourceSpec::Random { .. } => Ok(Self::Random {
+                space: env.action_space().clone(),
+                rng: Box::new(ChaCha8Rng::seed_from_u64(derive_seed(seed, "actions"))),
+            }),
+            SourceSpec::Checkpoint {
+                run, deterministic, ..
+            } => {
+                let dir = RunDir::open(run)?;
+                let spec = RunSpec::from_file(&dir.spec_path())?;
+                let components = spec.build()?;
+                let (obs, act) = (
+                    components.env.observation_space().dim(),
+                    components.env.action_space().dim(),
+                );
+                if (obs, act) != (env.observation_space().dim(), env.action_space().dim()) {
+                    return Err(Error::spec(format!(
+                        "the agent of {} acts on {obs}-d observations with {act}-d actions; \
+                         the dataset's env has {}-d and {}-d",
+                        run.display(),
+                        env.observation_space().dim(),
+                        env.action_space().dim()
+                    )));
+                }
+                let checkpoint = dir.checkpoint_path();
+                let (mut agent, mut encoder) = (components.agent, components.encoder);
+                agent.load(&checkpoint).map_err(|e| {
+                    Error::Other(format!(
+                        "loading the agent of {} (train it with `deer run` first): {e}",
+                        run.display()
+                    ))
+                })?;
+                encoder.load(&checkpoint.join(crate::trainer::ENCODER_DIR))?;
+                Ok(Self::Agent {
+                    encoder,
+                    agent,
+                    mode: if *deterministic {
+                        ActMode::Deterministic
+                    } else {
+                        ActMode::Explore
+                    },
+                    action_dim: act,
+                })
+            }
+        }
+    }
+
+    fn act(&mut self, state: &[f32], time: u64) -> Result<Vec<f32>> {
+        match self {
+            Self::Random { space, rng } => Ok(space.sample_f32(rng.as_mut())),
+            Self::Agent {
+                encoder,
+                agent,
+                mode,
+                action_dim,
+            } => {
+                // Undelayed: the information state is the current state and no action.
+                let info = InfoState {
+                    state: state.to_vec(),
+                    actions: Vec::new(),
+                    action_dim: *action_dim,
+                    time,
+                    state_time: time,
+                };
+                let features = encoder.encode(&info)?;
+                agent.act(&features, &info, *mode)
+            }
+        }
+    }
+}
+
+/// Runs one episode from `env.reset(Some(seed))` to its end and appends it to `data`.
+fn collect_episode(
+    env: &mut dyn Env,
+    policy: &mut SourcePolicy,
+    seed: u64,
+    data: &mut Trajectories,
+) -> Result<()> {
+    let to_f32 = |v: Vec<f64>| v.into_iter().map(|x| x as f32).collect::<Vec<f32>>();
+    let mut state = to_f32(env.reset(Some(seed))?);
+    let (mut observations, mut actions, mut rewards) = (state.clone(), Vec::new(), Vec::new());
+    let (mut terminated, mut truncated) = (Vec::new(), Vec::new());
+    loop {
+        let action = policy.act(&state, rewards.len() as u64)?;
+        let step = env.step(&action)?;
+        state = to_f32(step.obs);
+        observations.extend_from_slice(&state);
+        actions.extend_from_slice(&action);
+        rewards.push(step.reward as f32);
+        terminated.push(step.terminated);
+        truncated.push(step.truncated);
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    data.push(Episode {
+        observations: &observations,
+        actions: &actions,
+        rewards: &rewards,
+        terminated: &terminated,
+        truncated: &truncated,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn sources_parse_by_policy_and_bad_ones_are_named() {
+        let spec = DatasetSpec::from_toml_str(
+            "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"random\"\nepisodes = 3\n\
+             [[sources]]\npolicy = \"checkpoint\"\nrun = \"runs/x\"\nepisodes = 1\n",
+            "d.toml",
+        )
+        .unwrap();
+        assert_eq!(spec.sources[0], SourceSpec::Random { episodes: 3 });
+        assert!(matches!(
+            spec.sources[1],
+            SourceSpec::Checkpoint {
+                deterministic: true,
+                ..
+            }
+        ));
+        let err = DatasetSpec::from_toml_str(
+            "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"randm\"\nepisodes = 3\n",
+            "d.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("d.toml") && err.contains("randm"), "{err}");
+        let err = DatasetSpec::from_toml_str("sources = []\n[env]\ntype = \"index\"\n", "d.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("at least one"), "{err}");
+    }
+
+    #[test]
+    fn random_episodes_end_where_the_env_ends_them_and_a_seed_reproduces_them() {
+        let spec = DatasetSpec::from_toml_str(
+            "seed = 3\n[env]\ntype = \"index\"\nmax_episode_steps = 5\n\
+             [[sources]]\npolicy = \"random\"\nepisodes = 4\n",
+            "d.toml",
+        )
+        .unwrap();
+        let data = spec.collect(false).unwrap();
+        assert_eq!((data.episodes(), data.steps()), (4, 20));
+        assert!(data.iter().all(|e| e.truncated[4] && !e.truncated[3]));
+        assert_eq!(data, spec.collect(false).unwrap());
+        assert_eq!(data.metadata["sources"], "random x4");
+        let missing = DatasetSpec::from_toml_str(
+            "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"checkpoint\"\nrun = \"/no/such/run\"\nepisodes = 1\n",
+            "d.toml",
+        )
+        .unwrap();
+        let err = missing.collect(false).unwrap_err().to_string();
+        assert!(err.contains("/no/such/run"), "{err}");
+    }
+}

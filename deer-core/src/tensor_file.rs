@@ -1,0 +1,210 @@
+//! Named arrays in safetensors files with string metadata: the on-disk form of deer's
+//! datasets and buffers (readable from Python with the `safetensors` package).
+//!
+//! [`write`] takes [`Column`]s and writes atomically; [`TensorFile::read`] checks a file's
+//! `format` metadata, and its columns' dtypes and shapes, with errors that name the file.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+
+use crate::error::{Error, Result};
+use crate::run_dir::RunDir;
+
+/// One array to write: its name, element type, shape and little-endian bytes.
+#[derive(Clone, Debug)]
+pub struct Column {
+    name: String,
+    dtype: Dtype,
+    shape: Vec<usize>,
+    bytes: Vec<u8>,
+}
+
+impl Column {
+    /// An `f32` array.
+    pub fn f32(name: &str, shape: Vec<usize>, values: &[f32]) -> Self {
+        Self {
+            name: name.to_string(),
+            dtype: Dtype::F32,
+            shape,
+            bytes: values.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        }
+    }
+
+    /// A `u8` array of flags (`true` as 1).
+    pub fn flags(name: &str, shape: Vec<usize>, values: &[bool]) -> Self {
+        Self {
+            name: name.to_string(),
+            dtype: Dtype::U8,
+            shape,
+            bytes: values.iter().map(|&b| u8::from(b)).collect(),
+        }
+    }
+
+    /// A `u64` array.
+    pub fn u64(name: &str, shape: Vec<usize>, values: &[u64]) -> Self {
+        Self {
+            name: name.to_string(),
+            dtype: Dtype::U64,
+            shape,
+            bytes: values.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        }
+    }
+}
+
+/// Writes `columns` and `metadata` (which must hold a `format` entry naming the file's
+/// kind and version) to `path`, atomically: a crash leaves the old file or none, never a
+/// torn one.
+pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String>) -> Result<()> {
+    let mut views = Vec::with_capacity(columns.len());
+    for c in columns {
+        let view = TensorView::new(c.dtype, c.shape.clone(), &c.bytes)
+            .map_err(|e| Error::Other(format!("{}: column `{}`: {e}", path.display(), c.name)))?;
+        views.push((c.name.as_str(), view));
+    }
+    let metadata: HashMap<String, String> = metadata.clone().into_iter().collect();
+    let bytes = safetensors::serialize(views, Some(metadata))
+        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+    RunDir::write_atomic(path, &bytes)
+}
+
+/// A safetensors file read whole, for typed access to its columns and metadata.
+pub struct TensorFile {
+    path: PathBuf,
+    kind: String,
+    bytes: Vec<u8>,
+    metadata: BTreeMap<String, String>,
+}
+
+impl TensorFile {
+    /// Reads `path`, which must carry `format = <format>` metadata; `kind` ("a replay
+    /// buffer", "a trajectory dataset") names what was expected in errors.
+    pub fn read(path: &Path, format: &str, kind: &str) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let mut file = Self {
+            path: path.to_path_buf(),
+            kind: kind.to_string(),
+            bytes,
+            metadata: BTreeMap::new(),
+        };
+        let (_, header) =
+            SafeTensors::read_metadata(&file.bytes).map_err(|e| file.corrupt(&e.to_string()))?;
+        file.metadata = header
+            .metadata()
+            .clone()
+            .unwrap_or_default()
+            .into_iter()
+            .collect();
+        if file.metadata.get("format").map(String::as_str) != Some(format) {
+            let found = file
+                .metadata
+                .get("format")
+                .map_or_else(|| "none".to_string(), |f| format!("`{f}`"));
+            return Err(file.corrupt(&format!("format {found}, expected `{format}`")));
+        }
+        Ok(file)
+    }
+
+    /// An error saying that this file is not what was expected, and why.
+    pub fn corrupt(&self, why: &str) -> Error {
+        Error::Other(format!(
+            "{}: not {} deer can read ({why})",
+            self.path.display(),
+            self.kind
+        ))
+    }
+
+    /// The file's metadata.
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+
+    /// The metadata entry `key` as a number.
+    pub fn number(&self, key: &str) -> Result<usize> {
+        self.metadata
+            .get(key)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| self.corrupt(&format!("metadata `{key}` missing or not a number")))
+    }
+
+    /// The shape of column `name`.
+    pub fn shape(&self, name: &str) -> Result<Vec<usize>> {
+        Ok(self.view(name)?.shape().to_vec())
+    }
+
+    fn view(&self, name: &str) -> Result<TensorView<'_>> {
+        let tensors =
+            SafeTensors::deserialize(&self.bytes).map_err(|e| self.corrupt(&e.to_string()))?;
+        tensors
+            .tensor(name)
+            .map_err(|e| self.corrupt(&format!("column `{name}`: {e}")))
+    }
+
+    fn checked(&self, name: &str, dtype: Dtype, shape: &[usize]) -> Result<TensorView<'_>> {
+        let view = self.view(name)?;
+        if view.dtype() != dtype || view.shape() != shape {
+            return Err(self.corrupt(&format!(
+                "column `{name}` is {:?} {:?}, expected {dtype:?} {shape:?}",
+                view.dtype(),
+                view.shape()
+            )));
+        }
+        Ok(view)
+    }
+
+    /// Column `name`, which must be `f32` of `shape`.
+    pub fn f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let mut values = vec![0.0; shape.iter().product()];
+        self.f32s_into(name, shape, &mut values)?;
+        Ok(values)
+    }
+
+    /// Column `name`, which must be `f32` of `shape`, decoded into the start of `into`
+    /// (which must be at least that long).
+    pub fn f32s_into(&self, name: &str, shape: &[usize], into: &mut [f32]) -> Result<()> {
+        let view = self.checked(name, Dtype::F32, shape)?;
+        let len = view.data().len() / 4;
+        let into = into.get_mut(..len).ok_or_else(|| {
+            self.corrupt(&format!(
+                "column `{name}` holds {len} values, room for fewer"
+            ))
+        })?;
+        for (dst, c) in into.iter_mut().zip(view.data().chunks_exact(4)) {
+            *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
+        Ok(())
+    }
+
+    /// Column `name`, which must be `u8` flags of `shape` (anything but 0 is `true`).
+    pub fn flags(&self, name: &str, shape: &[usize]) -> Result<Vec<bool>> {
+        let mut values = vec![false; shape.iter().product()];
+        self.flags_into(name, shape, &mut values)?;
+        Ok(values)
+    }
+
+    /// Column `name`, which must be `u8` flags of `shape`, decoded into the start of `into`.
+    pub fn flags_into(&self, name: &str, shape: &[usize], into: &mut [bool]) -> Result<()> {
+        let view = self.checked(name, Dtype::U8, shape)?;
+        let len = view.data().len();
+        let into = into.get_mut(..len).ok_or_else(|| {
+            self.corrupt(&format!(
+                "column `{name}` holds {len} values, room for fewer"
+            ))
+        })?;
+        for (dst, &b) in into.iter_mut().zip(view.data()) {
+            *dst = b != 0;
+        }
+        Ok(())
+    }
+
+    /// Column `name`, which must be `u64` of `shape`.
+    pub fn u64s(&self, name: &str, shape: &[usize]) -> Result<Vec<u64>> {
+        let view = self.checked(name, Dtype::U64, shape)?;
+        Ok(view
+            .data()
+            .chunks_exact(8)
+            .map(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect())
+    }
+}
