@@ -1,8 +1,7 @@
 //! `deer bench sac-update`: deer's SAC update against PyTorch's, 1 and 2 threads.
 
-use std::process::Command;
-
 use crate::algos::sac::bench::{UpdateShapes, update_micros};
+use crate::torch_reference::{flags, median_micros};
 use crate::{Error, Result};
 
 /// The PyTorch reference (`scripts/bench_sac_update.py`), embedded.
@@ -10,41 +9,15 @@ const TORCH_SCRIPT: &str = include_str!("../scripts/bench_sac_update.py");
 
 /// PyTorch's median µs per update with `threads` threads, run by `python`.
 fn torch_micros(python: &str, shapes: UpdateShapes, threads: usize, repeats: usize) -> Result<f64> {
-    let scratch = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
-    let output = Command::new(python)
-        .current_dir(scratch.path())
-        .args(["-I", "-c", TORCH_SCRIPT])
-        .args([
-            "--threads",
-            &threads.to_string(),
-            "--repeats",
-            &repeats.to_string(),
-        ])
-        .args([
-            "--obs",
-            &shapes.obs.to_string(),
-            "--act",
-            &shapes.act.to_string(),
-        ])
-        .args([
-            "--hidden",
-            &shapes.hidden.to_string(),
-            "--batch",
-            &shapes.batch.to_string(),
-        ])
-        .output()
-        .map_err(|e| Error::Other(format!("cannot run {python}: {e}")))?;
-    if !output.status.success() {
-        let stderr = String::from_utf8_lossy(&output.stderr);
-        let last = stderr.lines().last().unwrap_or("no message");
-        return Err(Error::Other(format!("{python}: {last}")));
-    }
-    let line = String::from_utf8_lossy(&output.stdout);
-    let value: serde_json::Value = serde_json::from_str(line.trim())
-        .map_err(|e| Error::Other(format!("the PyTorch script printed {line:?}: {e}")))?;
-    value["median_us"]
-        .as_f64()
-        .ok_or_else(|| Error::Other(format!("the PyTorch script printed no median: {line}")))
+    let args = flags(&[
+        ("threads", threads),
+        ("repeats", repeats),
+        ("obs", shapes.obs),
+        ("act", shapes.act),
+        ("hidden", shapes.hidden),
+        ("batch", shapes.batch),
+    ]);
+    median_micros(python, TORCH_SCRIPT, &args)
 }
 
 /// Prints both engines' medians, the ratio and GFLOP/s, at 1 and 2 threads; each thread

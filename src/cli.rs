@@ -77,6 +77,21 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Pretrain DEER's GRU seq2seq on a dataset's info states (a pretraining spec), into a
+    /// fresh folder with metrics, per-delay validation errors and the checkpoint.
+    Pretrain {
+        /// The pretraining spec (TOML), e.g. `configs/pretrain/pendulum.toml`.
+        spec: PathBuf,
+        /// Folder the pretraining folder is created in.
+        #[arg(long, default_value = "pretrained")]
+        out_dir: PathBuf,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+        /// Worker threads for the networks' arithmetic (default: one per core).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        threads: Option<u64>,
+    },
     /// Validate a run spec: parse it and build every component, without running.
     Check {
         /// The run spec (TOML).
@@ -126,6 +141,16 @@ enum EnvCommand {
 
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
+    /// One seq2seq pretraining step (HalfCheetah shapes, K1 256, D 8, batch 256), deer vs
+    /// PyTorch (scripts/gru_seq2seq_reference.py --bench), with 1 and 2 threads.
+    Pretrain {
+        /// Timed steps per engine and thread count (the median is reported).
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        repeats: u64,
+        /// A Python with `torch` installed, for the reference (deer's venv has none).
+        #[arg(long, env = "DEER_TORCH_PYTHON", default_value = "python3")]
+        torch_python: String,
+    },
     /// Env steps/s on HalfCheetah and Hopper: native, gymnasium through pyo3, and gymnasium
     /// in a plain Python loop (scripts/bench_env.py), medians of `--repeats` runs.
     Env {
@@ -189,6 +214,12 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
         Command::Collect { spec, out, quiet } => {
             collect(&spec, out, quiet).map(|()| ExitCode::SUCCESS)
         }
+        Command::Pretrain {
+            spec,
+            out_dir,
+            quiet,
+            threads,
+        } => in_pool(threads, || pretrain(&spec, &out_dir, quiet)).map(|()| ExitCode::SUCCESS),
         Command::Check { spec } => check(&spec).map(|()| ExitCode::SUCCESS),
         Command::List => list().map(|()| ExitCode::SUCCESS),
         Command::DelayTrace { spec, steps, seed } => {
@@ -205,6 +236,13 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
                     seed,
                 },
         } => env_tools::bench_env(steps, repeats, seed).map(|()| ExitCode::SUCCESS),
+        Command::Bench {
+            command:
+                BenchCommand::Pretrain {
+                    repeats,
+                    torch_python,
+                },
+        } => crate::bench_pretrain::pretrain(repeats, &torch_python).map(|()| ExitCode::SUCCESS),
         Command::Bench {
             command:
                 BenchCommand::SacUpdate {
@@ -289,6 +327,39 @@ fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result
             let mean = returns.iter().sum::<f64>() / returns.len() as f64;
             lines.push(format!("  {}: mean return {mean:.2}", source.describe()));
         }
+    }
+    print_lines(lines)
+}
+
+/// Pretrains the seq2seq `spec_path` describes and prints where the checkpoint is, with
+/// the validation MSE by delay of the kept epoch.
+fn pretrain(spec_path: &Path, out_dir: &Path, quiet: bool) -> crate::Result<()> {
+    let spec = crate::encoders::gru_seq2seq::pretrain::PretrainSpec::from_file(spec_path)?;
+    let outcome = spec
+        .run(out_dir, !quiet)
+        .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
+    let s = &outcome.summary;
+    let mut lines = vec![
+        format!("pretrained seq2seq: {}", outcome.dir.display()),
+        format!(
+            "{} training pairs, {} epochs, {:.0} pairs/s",
+            s.train_pairs,
+            s.epochs.len(),
+            s.pairs_per_second
+        ),
+    ];
+    if let Some(best) = s.epochs.iter().find(|e| e.epoch == s.best_epoch) {
+        lines.push(format!(
+            "best epoch {}: validation MSE {:.5}",
+            best.epoch, best.val_mse
+        ));
+        let by_delay: Vec<String> = best
+            .val_mse_by_delay
+            .iter()
+            .enumerate()
+            .map(|(k, mse)| format!("d={} {mse:.5}", k + 1))
+            .collect();
+        lines.push(format!("validation MSE by delay: {}", by_delay.join(", ")));
     }
     print_lines(lines)
 }

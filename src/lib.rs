@@ -5,10 +5,12 @@
 //! the built-in plugins in [`envs`], [`encoders`] and [`algos`], and the `deer` command
 //! line in [`cli`], which a plugin crate can reuse as its own binary.
 
+mod bench_pretrain;
 mod bench_sac;
 pub mod cli;
 mod env_tools;
 mod logger;
+mod torch_reference;
 
 pub use deer_algos as algos;
 pub use deer_core::*;

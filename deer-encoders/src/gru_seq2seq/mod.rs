@@ -1,5 +1,7 @@
 //! DEER's GRU seq2seq: the network ([`model`]) and its pretraining on info-state datasets.
 
+pub mod bench;
 pub mod model;
+pub mod pretrain;
 
 pub use model::{Attention, EmbeddingActivation, Seq2Seq, Seq2SeqConfig, Seq2SeqInput};

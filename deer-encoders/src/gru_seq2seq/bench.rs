@@ -1,0 +1,111 @@
+//! `deer bench pretrain`: the time of one seq2seq training step, on a pool of a given size.
+
+use std::time::Instant;
+
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use deer_core::{Error, Result};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::model::{Seq2SeqConfig, Seq2SeqInput};
+use super::pretrain::train_step;
+use crate::info_state_dataset::Seq2SeqBatch;
+use crate::nn::AdamSettings;
+use crate::nn::tensor::train_device;
+
+/// The shapes of a benchmark: HalfCheetah's (17-d states, 6-d actions), the paper's
+/// recommended `K1 = 256`, `K2 = 64`, delays up to 8, batches of 256.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PretrainShapes {
+    /// Values per state.
+    pub state: usize,
+    /// Values per action.
+    pub action: usize,
+    /// `K1`.
+    pub hidden: usize,
+    /// `K2`.
+    pub embedding: usize,
+    /// `D`.
+    pub max_delay: usize,
+    /// Pairs per batch.
+    pub batch: usize,
+}
+
+impl Default for PretrainShapes {
+    fn default() -> Self {
+        Self {
+            state: 17,
+            action: 6,
+            hidden: 256,
+            embedding: 64,
+            max_delay: 8,
+            batch: 256,
+        }
+    }
+}
+
+/// A random batch of these shapes, delays uniform in `1..=D`.
+fn random_batch(shapes: PretrainShapes, rng: &mut ChaCha8Rng) -> Seq2SeqBatch {
+    let (n, d, s, a) = (shapes.batch, shapes.max_delay, shapes.state, shapes.action);
+    let mut normal =
+        |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let (states, mut actions, mut targets) = (normal(n * s), normal(n * d * a), normal(n * d * s));
+    let delays: Vec<usize> = (0..n).map(|_| rng.random_range(1..=d)).collect();
+    for (b, &k) in delays.iter().enumerate() {
+        actions[(b * d + k) * a..(b + 1) * d * a].fill(0.0);
+        targets[(b * d + k) * s..(b + 1) * d * s].fill(0.0);
+    }
+    Seq2SeqBatch {
+        states,
+        actions,
+        targets,
+        delays,
+        max_delay: d,
+        state_dim: s,
+        action_dim: a,
+    }
+}
+
+/// Median microseconds per training step (forward, backward, Adam; teacher forcing with
+/// probability 0.5) on a rayon pool of `threads` threads, after 5 warm-up steps.
+pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize) -> Result<f64> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Other(format!("cannot build a {threads}-thread pool: {e}")))?;
+    pool.install(|| {
+        let device = train_device();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let config = Seq2SeqConfig {
+            hidden: shapes.hidden,
+            embedding: shapes.embedding,
+            ..Seq2SeqConfig::default()
+        };
+        let mut model = config.init(shapes.state, shapes.action, &mut rng, &device);
+        let mut optim = AdamSettings::default().config().init();
+        let input = Seq2SeqInput::new(&random_batch(shapes, &mut rng), &device);
+        let mut step = |rng: &mut ChaCha8Rng| -> Result<()> {
+            let (n, l) = (shapes.batch, input.steps());
+            let draws: Vec<f32> = (0..n * l)
+                .map(|_| f32::from(u8::from(rng.random_bool(0.5))))
+                .collect();
+            let feed = Tensor::from_data(TensorData::new(draws, [n, l]), &device);
+            train_step(&mut model, &mut optim, 1e-3, &input, &feed).map(|_| ())
+        };
+        for _ in 0..5 {
+            step(&mut rng)?;
+        }
+        let mut times = Vec::with_capacity(repeats);
+        for _ in 0..repeats {
+            let start = Instant::now();
+            step(&mut rng)?;
+            times.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+        times.sort_by(f64::total_cmp);
+        times
+            .get(times.len() / 2)
+            .copied()
+            .ok_or_else(|| Error::spec("pretrain bench: repeats must be at least 1"))
+    })
+}

@@ -1,0 +1,489 @@
+//! Pretraining the seq2seq on an info-state dataset (`deer pretrain <spec>`): Adam on the
+//! MSE of the predicted states over the real steps, epochs with early stopping on the
+//! validation MSE, per-epoch and per-delay errors in the folder's `metrics.csv`.
+//!
+//! ```toml
+//! seed = 0
+//! dataset = "datasets/pendulum-mimic.safetensors"   # from `deer collect`
+//! max_delay = 8
+//! [model]
+//! hidden = 256
+//! [train]
+//! epochs = 20
+//! ```
+//!
+//! The output folder holds `spec.toml` (the resolved spec), `metrics.csv`, `summary.json`,
+//! and the checkpoint: `model.safetensors` (the weights of the epoch with the lowest
+//! validation MSE, PyTorch's layout) with `model.toml` (the sizes to rebuild the network).
+//! The checkpoint is written last, atomically: a folder without it is a pretraining that
+//! did not finish.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use deer_core::metrics::MetricsWriter;
+use deer_core::progress::Progress;
+use deer_core::run_dir::RunDir;
+use deer_core::{Error, Result, Trajectories};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::model::{Seq2Seq, Seq2SeqConfig, Seq2SeqInput};
+use crate::info_state_dataset::{InfoStateDataset, Pair};
+use crate::nn::AdamSettings;
+use crate::nn::store;
+use crate::nn::tensor::{plain_device, scalar, train_device};
+
+/// The checkpoint's weights file.
+pub const MODEL_FILE: &str = "model.safetensors";
+/// The checkpoint's sizes file.
+pub const MODEL_INFO_FILE: &str = "model.toml";
+
+/// What `deer pretrain` does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainSpec {
+    /// The root seed of the initial weights, the split, the shuffles and the teacher-forcing
+    /// draws (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// The trajectory file (`deer collect`); relative paths are from the working folder.
+    pub dataset: PathBuf,
+    /// `D`, the longest information state to train on: pairs for every delay `1..=D`
+    /// (default 8, the paper's largest constant delay).
+    #[serde(default = "default_max_delay")]
+    pub max_delay: usize,
+    /// The fraction of episodes held out for validation (default 0.1).
+    #[serde(default = "default_validation_fraction")]
+    pub validation_fraction: f64,
+    /// The network.
+    #[serde(default)]
+    pub model: Seq2SeqConfig,
+    /// The optimisation.
+    #[serde(default)]
+    pub train: PretrainSettings,
+}
+
+fn default_max_delay() -> usize {
+    8
+}
+
+fn default_validation_fraction() -> f64 {
+    0.1
+}
+
+/// The optimisation settings of [`PretrainSpec`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PretrainSettings {
+    /// The most epochs (default 20).
+    pub epochs: usize,
+    /// Stop after this many epochs without a lower validation MSE; 0 never stops early
+    /// (default 3).
+    pub patience: usize,
+    /// Pairs per batch (default 256).
+    pub batch_size: usize,
+    /// Batches per epoch, each epoch drawing from a fresh shuffle; 0 is one full pass over
+    /// the training pairs (default 0).
+    pub batches_per_epoch: usize,
+    /// Adam's learning rate (default 1e-3).
+    pub lr: f64,
+    /// Adam's moments and ε (PyTorch's defaults).
+    pub adam: AdamSettings,
+    /// The teacher-forcing probability: the chance, drawn per pair and step, that the
+    /// decoder is fed the true previous state rather than its own prediction (the paper's
+    /// `1 - p`; its text and its equation disagree on which one `p` is; default 0.5).
+    pub true_state_probability: f64,
+    /// Validation pairs evaluated per epoch, a fixed random subset; 0 uses them all
+    /// (default 20 000).
+    pub validation_pairs: usize,
+}
+
+impl Default for PretrainSettings {
+    fn default() -> Self {
+        Self {
+            epochs: 20,
+            patience: 3,
+            batch_size: 256,
+            batches_per_epoch: 0,
+            lr: 1e-3,
+            adam: AdamSettings::default(),
+            true_state_probability: 0.5,
+            validation_pairs: 20_000,
+        }
+    }
+}
+
+/// The sizes a checkpoint's network is rebuilt from (`model.toml`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelInfo {
+    /// Values per state.
+    pub state_dim: usize,
+    /// Values per action.
+    pub action_dim: usize,
+    /// The `D` it was trained for.
+    pub max_delay: usize,
+    /// The network's settings.
+    pub model: Seq2SeqConfig,
+}
+
+impl ModelInfo {
+    /// Loads the network of the checkpoint in `dir` (a pretraining folder) onto `device`.
+    pub fn load(dir: &Path, device: &Device) -> Result<(Self, Seq2Seq)> {
+        let path = dir.join(MODEL_INFO_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            Error::Other(format!(
+                "{}: no pretrained seq2seq here ({e}); a pretraining that did not finish \
+                 leaves none",
+                dir.display()
+            ))
+        })?;
+        let info: ModelInfo =
+            toml::from_str(&text).map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+        info.model.validate()?;
+        let mut model = info.model.init(
+            info.state_dim,
+            info.action_dim,
+            &mut ChaCha8Rng::seed_from_u64(0),
+            device,
+        );
+        store::load(&mut model, &dir.join(MODEL_FILE))?;
+        Ok((info, model))
+    }
+}
+
+/// One epoch's errors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochResult {
+    /// The epoch, from 1.
+    pub epoch: usize,
+    /// The mean training loss over the epoch's batches.
+    pub train_mse: f64,
+    /// The validation MSE over all real steps.
+    pub val_mse: f64,
+    /// The validation MSE of the pairs of each delay, `[d = 1, d = 2, ...]`.
+    pub val_mse_by_delay: Vec<f64>,
+}
+
+/// `summary.json` of a pretraining folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PretrainSummary {
+    /// Training pairs.
+    pub train_pairs: usize,
+    /// Validation pairs evaluated per epoch.
+    pub validation_pairs: usize,
+    /// Every epoch's errors.
+    pub epochs: Vec<EpochResult>,
+    /// The epoch whose weights were kept.
+    pub best_epoch: usize,
+    /// Training pairs per second over the whole run.
+    pub pairs_per_second: f64,
+    /// Wall-clock seconds.
+    pub wall_seconds: f64,
+}
+
+/// Where a pretraining went and how it ended.
+#[derive(Clone, Debug)]
+pub struct PretrainOutcome {
+    /// The folder with the checkpoint.
+    pub dir: PathBuf,
+    /// Its summary.
+    pub summary: PretrainSummary,
+}
+
+impl PretrainSpec {
+    /// Parses a pretraining spec; `origin` names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
+        let spec: PretrainSpec =
+            deer_core::spec_file::parse(text, origin, &["model", "train"], &[])?;
+        spec.validate()
+            .map_err(|e| Error::spec(format!("{origin}: {e}")))?;
+        Ok(spec)
+    }
+
+    /// Reads and parses a pretraining spec file.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::spec(format!("cannot read the spec {}: {e}", path.display())))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<()> {
+        self.model.validate()?;
+        let t = &self.train;
+        if self.max_delay == 0 || t.epochs == 0 || t.batch_size == 0 {
+            return Err(Error::spec(
+                "max_delay, [train] epochs and [train] batch_size must be at least 1",
+            ));
+        }
+        if !(0.0..=1.0).contains(&t.true_state_probability) {
+            return Err(Error::spec(format!(
+                "[train] true_state_probability must be in [0, 1], got {}",
+                t.true_state_probability
+            )));
+        }
+        if !(t.lr.is_finite() && t.lr > 0.0) {
+            return Err(Error::spec(format!(
+                "[train] lr must be positive, got {}",
+                t.lr
+            )));
+        }
+        Ok(())
+    }
+
+    /// The output folder's name, e.g. `pendulum-mimic__k256__d8__s0`.
+    pub fn name(&self) -> String {
+        let stem = self
+            .dataset
+            .file_stem()
+            .map_or_else(|| "dataset".into(), |s| s.to_string_lossy().into_owned());
+        format!(
+            "{stem}__k{}__d{}__s{}",
+            self.model.hidden, self.max_delay, self.seed
+        )
+    }
+
+    /// Pretrains into a fresh folder under `out_dir`.
+    pub fn run(&self, out_dir: &Path, progress: bool) -> Result<PretrainOutcome> {
+        let data = Trajectories::load(&self.dataset)?;
+        let dataset = InfoStateDataset::new(
+            data,
+            self.max_delay,
+            self.validation_fraction,
+            deer_core::rng::derive_seed(self.seed, "split"),
+        )?;
+        if dataset.train().is_empty() {
+            return Err(Error::spec(format!(
+                "{} has no training pair (episodes too short, or all held out)",
+                self.dataset.display()
+            )));
+        }
+        let dir = RunDir::create(out_dir, &self.name())?;
+        let spec_toml = toml::to_string(self)
+            .map_err(|e| Error::Other(format!("cannot write the spec as TOML: {e}")))?;
+        RunDir::write_atomic(&dir.spec_path(), spec_toml.as_bytes())?;
+        let mut metrics = MetricsWriter::create(&dir.metrics_path())?;
+        let mut trainer = Trainer::new(self, &dataset);
+        let summary = trainer.run(&mut metrics, progress)?;
+        metrics.flush()?;
+        let json = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
+        RunDir::write_atomic(&dir.summary_path(), &json)?;
+        let info = ModelInfo {
+            state_dim: dataset.trajectories().obs_dim(),
+            action_dim: dataset.trajectories().action_dim(),
+            max_delay: self.max_delay,
+            model: self.model.clone(),
+        };
+        let info_toml = toml::to_string(&info)
+            .map_err(|e| Error::Other(format!("cannot write the model sizes: {e}")))?;
+        let weights = dir.path().join(MODEL_FILE);
+        let tmp = weights.with_extension("partial");
+        store::save(&trainer.best, &tmp)?;
+        RunDir::write_atomic(&dir.path().join(MODEL_INFO_FILE), info_toml.as_bytes())?;
+        std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
+        Ok(PretrainOutcome {
+            dir: dir.path().to_path_buf(),
+            summary,
+        })
+    }
+}
+
+/// The training loop's state.
+struct Trainer<'a> {
+    spec: &'a PretrainSpec,
+    dataset: &'a InfoStateDataset,
+    model: Seq2Seq,
+    best: Seq2Seq,
+    rng: ChaCha8Rng,
+    validation: Vec<Pair>,
+}
+
+impl<'a> Trainer<'a> {
+    fn new(spec: &'a PretrainSpec, dataset: &'a InfoStateDataset) -> Self {
+        let seed = |name| deer_core::rng::derive_seed(spec.seed, name);
+        let device = train_device();
+        let data = dataset.trajectories();
+        let model = spec.model.init(
+            data.obs_dim(),
+            data.action_dim(),
+            &mut ChaCha8Rng::seed_from_u64(seed("init")),
+            &device,
+        );
+        let mut validation = dataset.validation().to_vec();
+        let cap = spec.train.validation_pairs;
+        if cap > 0 && validation.len() > cap {
+            validation.shuffle(&mut ChaCha8Rng::seed_from_u64(seed("validation")));
+            validation.truncate(cap);
+        }
+        Self {
+            spec,
+            dataset,
+            best: model.clone(),
+            model,
+            rng: ChaCha8Rng::seed_from_u64(seed("batches")),
+            validation,
+        }
+    }
+
+    fn run(&mut self, metrics: &mut MetricsWriter, progress: bool) -> Result<PretrainSummary> {
+        let t = &self.spec.train;
+        let train_pairs = self.dataset.train().len();
+        let full_pass = train_pairs.div_ceil(t.batch_size);
+        let batches = if t.batches_per_epoch == 0 {
+            full_pass
+        } else {
+            t.batches_per_epoch
+        };
+        let bar = Progress::counting((batches * t.epochs) as u64, progress, "batches");
+        let mut optim = t.adam.config().init();
+        let start = std::time::Instant::now();
+        let (mut epochs, mut best_epoch, mut best_mse) = (Vec::new(), 0, f64::INFINITY);
+        let mut trained = 0usize;
+        let mut order: Vec<Pair> = Vec::new();
+        for epoch in 1..=t.epochs {
+            let mut loss_sum = 0.0;
+            for b in 0..batches {
+                if order.len() < t.batch_size.min(train_pairs) {
+                    order = self.dataset.train().to_vec();
+                    order.shuffle(&mut self.rng);
+                }
+                let take = order.len().min(t.batch_size);
+                let pairs: Vec<Pair> = order.drain(order.len() - take..).collect();
+                let input = Seq2SeqInput::new(&self.dataset.batch(&pairs), &train_device());
+                let feed = self.teacher_forcing(&input);
+                let value = train_step(&mut self.model, &mut optim, t.lr, &input, &feed)?;
+                if !value.is_finite() {
+                    return Err(Error::Other(format!(
+                        "the pretraining loss became {value} at epoch {epoch}, batch {}; \
+                         lower [train] lr",
+                        b + 1
+                    )));
+                }
+                loss_sum += value;
+                trained += pairs.len();
+                let done = ((epoch - 1) * batches + b + 1) as u64;
+                bar.update(
+                    done,
+                    done as f64 / start.elapsed().as_secs_f64().max(1e-9),
+                    None,
+                );
+            }
+            let (val_mse, by_delay) = self.validate()?;
+            let result = EpochResult {
+                epoch,
+                train_mse: loss_sum / batches as f64,
+                val_mse,
+                val_mse_by_delay: by_delay,
+            };
+            log_epoch(metrics, &result)?;
+            let improved = val_mse < best_mse;
+            bar.println(&format!(
+                "epoch {epoch}/{}: train MSE {:.5}, validation MSE {val_mse:.5}{}",
+                t.epochs,
+                result.train_mse,
+                if improved { " (best)" } else { "" }
+            ));
+            epochs.push(result);
+            if improved {
+                best_mse = val_mse;
+                best_epoch = epoch;
+                self.best = self.model.clone();
+            } else if t.patience > 0 && epoch - best_epoch >= t.patience {
+                bar.println(&format!(
+                    "stopping early: no better validation MSE in {} epochs",
+                    t.patience
+                ));
+                break;
+            }
+        }
+        bar.finish();
+        let wall = start.elapsed().as_secs_f64();
+        Ok(PretrainSummary {
+            train_pairs,
+            validation_pairs: self.validation.len(),
+            epochs,
+            best_epoch,
+            pairs_per_second: trained as f64 / wall.max(1e-9),
+            wall_seconds: wall,
+        })
+    }
+
+    /// `[B, L]` draws: 1 (feed the true previous state) with the teacher-forcing probability.
+    fn teacher_forcing(&mut self, input: &Seq2SeqInput) -> Tensor<2> {
+        let (n, l) = (input.delays.len(), input.steps());
+        let p = self.spec.train.true_state_probability;
+        let draws: Vec<f32> = (0..n * l)
+            .map(|_| if self.rng.random_bool(p) { 1.0 } else { 0.0 })
+            .collect();
+        Tensor::from_data(TensorData::new(draws, [n, l]), &input.states.device())
+    }
+
+    /// The validation MSE (the training pairs' when none are held out), overall and by
+    /// delay, with the decoder fed its own predictions (as nothing true is known online).
+    fn validate(&self) -> Result<(f64, Vec<f64>)> {
+        let pairs = if self.validation.is_empty() {
+            self.dataset.train()
+        } else {
+            &self.validation
+        };
+        let device = plain_device();
+        let model = self.model.valid();
+        let d = self.dataset.max_delay();
+        let (mut sum, mut count) = (vec![0.0f64; d], vec![0usize; d]);
+        for chunk in pairs.chunks(self.spec.train.batch_size.max(1)) {
+            let input = Seq2SeqInput::new(&self.dataset.batch(chunk), &device);
+            let none = Tensor::zeros([chunk.len(), input.steps()], &device);
+            let encoded = model.encode(&input);
+            let predictions = model.decode(&encoded, &input, &none);
+            for (e, &delay) in model
+                .row_errors(predictions, &input)?
+                .iter()
+                .zip(&input.delays)
+            {
+                sum[delay - 1] += f64::from(*e) * delay as f64;
+                count[delay - 1] += delay;
+            }
+        }
+        let overall = sum.iter().sum::<f64>() / count.iter().sum::<usize>().max(1) as f64;
+        let by_delay = sum
+            .iter()
+            .zip(&count)
+            .map(|(s, &c)| if c == 0 { f64::NAN } else { s / c as f64 })
+            .collect();
+        Ok((overall, by_delay))
+    }
+}
+
+/// One Adam step of `model` on the batch `input` with the teacher-forcing draws `feed`;
+/// returns the loss before the step.
+pub fn train_step(
+    model: &mut Seq2Seq,
+    optim: &mut ModuleOptimizer,
+    lr: f64,
+    input: &Seq2SeqInput,
+    feed: &Tensor<2>,
+) -> Result<f64> {
+    let encoded = model.encode(input);
+    let predictions = model.decode(&encoded, input, feed);
+    let loss = model.loss(predictions, input);
+    let value = f64::from(scalar(loss.clone())?);
+    let grads = GradientsParams::from_grads(loss.backward(), &*model);
+    *model = optim.step(lr, model.clone(), grads);
+    Ok(value)
+}
+
+fn log_epoch(metrics: &mut MetricsWriter, result: &EpochResult) -> Result<()> {
+    let step = result.epoch as u64;
+    metrics.log(step, "pretrain/train_mse", result.train_mse)?;
+    metrics.log(step, "pretrain/val_mse", result.val_mse)?;
+    for (k, mse) in result.val_mse_by_delay.iter().enumerate() {
+        metrics.log(step, &format!("pretrain/val_mse_d{}", k + 1), *mse)?;
+    }
+    metrics.flush()
+}
