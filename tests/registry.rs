@@ -30,7 +30,10 @@ fn every_builtin_plugin_is_registered() {
     let expected = [
         (PluginKind::Env, builtin_envs()),
         (PluginKind::Delay, vec!["constant", "random_dropping"]),
-        (PluginKind::Encoder, vec!["augmented", "identity"]),
+        (
+            PluginKind::Encoder,
+            vec!["augmented", "gru_seq2seq", "identity", "predicted_state"],
+        ),
         (PluginKind::Agent, vec!["random", "sac"]),
     ];
     for (kind, names) in expected {

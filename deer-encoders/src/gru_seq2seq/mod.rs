@@ -1,7 +1,9 @@
 //! DEER's GRU seq2seq: the network ([`model`]) and its pretraining on info-state datasets.
 
 pub mod bench;
+pub mod encoder;
 pub mod model;
 pub mod pretrain;
 
+pub use encoder::{GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, Seq2SeqEncoder};
 pub use model::{Attention, EmbeddingActivation, Seq2Seq, Seq2SeqConfig, Seq2SeqInput};

@@ -222,17 +222,27 @@ impl Seq2Seq {
         self.encoder_gru.hidden_size()
     }
 
+    /// `h_1 = GRU_en(MLP_S1(s), 0)` of each row of `states` (`[B, S]` → `[B, K1]`).
+    pub fn first_state(&self, states: Tensor<2>) -> Tensor<2> {
+        let [n, _] = states.dims();
+        let device = states.device();
+        let zeros = Tensor::zeros([n, self.hidden_size()], &device);
+        self.encoder_gru
+            .step(self.embed(&self.state_embedding, states), zeros)
+    }
+
+    /// `h_{i+1} = GRU_en(MLP_A(a), h_i)` (`[B, A]`, `[B, K1]` → `[B, K1]`): the encoder's
+    /// state after one more action.
+    pub fn next_state(&self, hidden: Tensor<2>, actions: Tensor<2>) -> Tensor<2> {
+        self.encoder_gru
+            .step(self.embed(&self.action_embedding, actions), hidden)
+    }
+
     /// Runs the encoder over the batch.
     pub fn encode(&self, input: &Seq2SeqInput) -> Encoded {
         let [n, l, a] = input.actions.dims();
         let k1 = self.hidden_size();
-        let device = input.states.device();
-        let first = self
-            .encoder_gru
-            .project(self.embed(&self.state_embedding, input.states.clone()));
-        let mut h = self
-            .encoder_gru
-            .step_projected(first, Tensor::zeros([n, k1], &device));
+        let mut h = self.first_state(input.states.clone());
         let mut states = vec![h.clone()];
         if l > 0 {
             // Every action's input projection in one product.

@@ -1,0 +1,340 @@
+//! The online encoders of a pretrained seq2seq, frozen: `gru_seq2seq` (DEER: the encoder's
+//! state after the last action, `h_{d+1}`) and `predicted_state` (DOLPS: the decoder's last
+//! predicted state, `ŝ_{t+d}`).
+//!
+//! Both keep the encoder states of the previous information state: when the new one holds
+//! the same received state and one more action (a constant delay between receptions), the
+//! representation costs one GRU step whatever the delay.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use deer_core::{Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result};
+use serde::{Deserialize, Serialize};
+
+use super::model::{Encoded, Seq2Seq, Seq2SeqInput};
+use super::pretrain::ModelInfo;
+use crate::info_state_dataset::Seq2SeqBatch;
+use crate::nn::tensor::{plain_device, values};
+
+/// DEER's encoder: the pretrained seq2seq's representation `h_{d+1}` (`K1` values).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GruSeq2SeqEncoderSpec {
+    /// The pretraining folder (`deer pretrain`), e.g. `pretrained/pendulum-mimic__k256__d8__s0`.
+    pub checkpoint: PathBuf,
+}
+
+#[typetag::serde(name = "gru_seq2seq")]
+impl EncoderSpec for GruSeq2SeqEncoderSpec {
+    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+        Ok(Box::new(Seq2SeqEncoder::load(
+            &self.checkpoint,
+            ctx,
+            Output::Representation,
+        )?))
+    }
+}
+
+deer_core::register_plugin!(
+    Encoder,
+    "gru_seq2seq",
+    "DEER: a pretrained GRU seq2seq's representation of the info state (frozen; `checkpoint`)"
+);
+
+/// DOLPS's encoder: the pretrained seq2seq's prediction of the current state, `ŝ_{t+d}`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictedStateEncoderSpec {
+    /// The pretraining folder (`deer pretrain`).
+    pub checkpoint: PathBuf,
+}
+
+#[typetag::serde(name = "predicted_state")]
+impl EncoderSpec for PredictedStateEncoderSpec {
+    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+        Ok(Box::new(Seq2SeqEncoder::load(
+            &self.checkpoint,
+            ctx,
+            Output::PredictedState,
+        )?))
+    }
+}
+
+deer_core::register_plugin!(
+    Encoder,
+    "predicted_state",
+    "DOLPS: a pretrained seq2seq decoder's prediction of the current state (`checkpoint`)"
+);
+
+/// What a [`Seq2SeqEncoder`] returns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Output {
+    /// `h_{d+1}`.
+    Representation,
+    /// `ŝ_{t+d}` (the received state itself at delay 0).
+    PredictedState,
+}
+
+/// The encoder states of the last information state encoded.
+struct Cache {
+    state: Vec<f32>,
+    state_time: u64,
+    actions: Vec<f32>,
+    /// `h_1, ..., h_{z+1}`, each `[1, K1]`.
+    hidden: Vec<Tensor<2>>,
+}
+
+/// A frozen pretrained seq2seq as an [`Encoder`].
+pub struct Seq2SeqEncoder {
+    model: Seq2Seq,
+    output: Output,
+    state_dim: usize,
+    action_dim: usize,
+    cache: Option<Cache>,
+}
+
+impl Seq2SeqEncoder {
+    /// Loads the checkpoint in `dir` for the env of `ctx`, whose sizes it must fit and whose
+    /// largest delay must not exceed the one it was pretrained for.
+    pub fn load(dir: &Path, ctx: &EncoderContext, output: Output) -> Result<Self> {
+        let (info, model) = ModelInfo::load(dir, &plain_device())?;
+        let (s, a) = (ctx.observation_space.dim(), ctx.action_space.dim());
+        if (info.state_dim, info.action_dim) != (s, a) {
+            return Err(Error::spec(format!(
+                "the seq2seq in {} is for {}-d states and {}-d actions; this env has {s}-d and \
+                 {a}-d",
+                dir.display(),
+                info.state_dim,
+                info.action_dim
+            )));
+        }
+        if ctx.max_delay > info.max_delay {
+            return Err(Error::spec(format!(
+                "the seq2seq in {} was pretrained for delays up to {}; this delay model reaches \
+                 {} (pretrain with a larger max_delay)",
+                dir.display(),
+                info.max_delay,
+                ctx.max_delay
+            )));
+        }
+        Ok(Self::new(model, output, s, a))
+    }
+
+    /// An encoder over `model` (on the plain device) for `state_dim`-d states and
+    /// `action_dim`-d actions.
+    pub fn new(model: Seq2Seq, output: Output, state_dim: usize, action_dim: usize) -> Self {
+        Self {
+            model,
+            output,
+            state_dim,
+            action_dim,
+            cache: None,
+        }
+    }
+
+    fn row(&self, v: &[f32]) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(v.to_vec(), [1, v.len()]), &plain_device())
+    }
+
+    /// Brings the cache to `info`: one GRU step per action beyond the cached ones when the
+    /// cached info state is a prefix of `info`, else from `h_1`.
+    fn update_cache(&mut self, info: &InfoState) {
+        let reusable = self.cache.as_ref().is_some_and(|c| {
+            c.state_time == info.state_time
+                && c.state == info.state
+                && info.actions.starts_with(&c.actions)
+        });
+        if !reusable {
+            self.cache = Some(Cache {
+                state: info.state.clone(),
+                state_time: info.state_time,
+                actions: Vec::new(),
+                hidden: vec![self.model.first_state(self.row(&info.state))],
+            });
+        }
+        let Some(mut cache) = self.cache.take() else {
+            return;
+        };
+        let a = self.action_dim;
+        while cache.actions.len() < info.actions.len() {
+            let k = cache.actions.len();
+            let action = &info.actions[k..k + a];
+            let last = cache.hidden[cache.hidden.len() - 1].clone();
+            cache
+                .hidden
+                .push(self.model.next_state(last, self.row(action)));
+            cache.actions.extend_from_slice(action);
+        }
+        self.cache = Some(cache);
+    }
+
+    /// `ŝ_{t+z}` from the cached encoder states, the decoder fed its own predictions.
+    fn predict(&self, cache: &Cache, z: usize) -> Result<Vec<f32>> {
+        let device = plain_device();
+        let (s, a) = (self.state_dim, self.action_dim);
+        let batch = Seq2SeqBatch {
+            states: cache.state.clone(),
+            actions: vec![0.0; z * a],
+            targets: vec![0.0; z * s],
+            delays: vec![z],
+            max_delay: z,
+            state_dim: s,
+            action_dim: a,
+        };
+        let input = Seq2SeqInput::new(&batch, &device);
+        let encoded = Encoded {
+            states: Tensor::stack(cache.hidden.clone(), 1),
+            representation: cache.hidden[z].clone(),
+        };
+        let predictions = self
+            .model
+            .decode(&encoded, &input, &Tensor::zeros([1, z], &device));
+        values(predictions.narrow(1, z - 1, 1).reshape([1, s]))
+    }
+}
+
+impl Encoder for Seq2SeqEncoder {
+    fn dim(&self) -> usize {
+        match self.output {
+            Output::Representation => self.model.hidden_size(),
+            Output::PredictedState => self.state_dim,
+        }
+    }
+
+    fn encode(&mut self, info: &InfoState) -> Result<Vec<f32>> {
+        if info.state.len() != self.state_dim
+            || info.action_dim != self.action_dim
+            || info.actions.len() % self.action_dim.max(1) != 0
+        {
+            return Err(Error::Space(format!(
+                "the seq2seq encoder is for {}-d states and {}-d actions; it got a {}-d state \
+                 and {} action values of {}",
+                self.state_dim,
+                self.action_dim,
+                info.state.len(),
+                info.actions.len(),
+                info.action_dim
+            )));
+        }
+        self.update_cache(info);
+        let cache = self
+            .cache
+            .as_ref()
+            .ok_or_else(|| Error::Other("the seq2seq encoder lost its cache".into()))?;
+        let z = info.delay();
+        match self.output {
+            Output::Representation => values(cache.hidden[z].clone()),
+            Output::PredictedState if z == 0 => Ok(info.state.clone()),
+            Output::PredictedState => self.predict(cache, z),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::gru_seq2seq::Seq2SeqConfig;
+    use rand::SeedableRng;
+
+    fn encoder(output: Output) -> Seq2SeqEncoder {
+        let config = Seq2SeqConfig {
+            hidden: 6,
+            embedding: 4,
+            ..Seq2SeqConfig::default()
+        };
+        let model = config.init(
+            3,
+            2,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
+            &plain_device(),
+        );
+        Seq2SeqEncoder::new(model, output, 3, 2)
+    }
+
+    fn info(state: [f32; 3], actions: &[f32], state_time: u64) -> InfoState {
+        InfoState {
+            state: state.to_vec(),
+            actions: actions.to_vec(),
+            action_dim: 2,
+            time: state_time + (actions.len() / 2) as u64,
+            state_time,
+        }
+    }
+
+    #[test]
+    fn cached_encodings_equal_fresh_ones_and_the_batch_encoder() {
+        let actions = [0.1, -0.2, 0.3, 0.4, -0.5, 0.6, 0.7, -0.8];
+        let mut cached = encoder(Output::Representation);
+        for z in 0..=4 {
+            let i = info([0.5, -1.0, 2.0], &actions[..2 * z], 7);
+            let ours = cached.encode(&i).unwrap();
+            // A fresh encoder (no cache) agrees.
+            assert_eq!(ours, encoder(Output::Representation).encode(&i).unwrap());
+            // So does the padded batch encoder, the one pretraining uses.
+            let model = &cached.model;
+            let batch = Seq2SeqBatch {
+                states: i.state.clone(),
+                actions: [&actions[..2 * z], &vec![0.0; 2 * (4 - z)][..]].concat(),
+                targets: vec![0.0; 12],
+                delays: vec![z],
+                max_delay: 4,
+                state_dim: 3,
+                action_dim: 2,
+            };
+            let input = Seq2SeqInput::new(&batch, &plain_device());
+            let batched = values(model.encode(&input).representation).unwrap();
+            for (a, b) in ours.iter().zip(&batched) {
+                assert!((a - b).abs() < 1e-6, "z = {z}: {a} vs {b}");
+            }
+        }
+        // A newly received state, and a slid window (same state, oldest action gone), are
+        // encoded from scratch.
+        let slid = info([0.5, -1.0, 2.0], &actions[2..8], 7);
+        assert_eq!(
+            cached.encode(&slid).unwrap(),
+            encoder(Output::Representation).encode(&slid).unwrap()
+        );
+        let other = info([0.0, 0.0, 1.0], &actions[..2], 9);
+        assert_eq!(
+            cached.encode(&other).unwrap(),
+            encoder(Output::Representation).encode(&other).unwrap()
+        );
+    }
+
+    #[test]
+    fn predicted_states_are_the_decoders_last_prediction() {
+        let mut dolps = encoder(Output::PredictedState);
+        assert_eq!(dolps.dim(), 3);
+        let undelayed = info([0.5, -1.0, 2.0], &[], 3);
+        assert_eq!(dolps.encode(&undelayed).unwrap(), vec![0.5, -1.0, 2.0]);
+        let delayed = info([0.5, -1.0, 2.0], &[0.1, -0.2, 0.3, 0.4], 3);
+        let ours = dolps.encode(&delayed).unwrap();
+        let model = &dolps.model;
+        let batch = Seq2SeqBatch {
+            states: delayed.state.clone(),
+            actions: delayed.actions.clone(),
+            targets: vec![0.0; 6],
+            delays: vec![2],
+            max_delay: 2,
+            state_dim: 3,
+            action_dim: 2,
+        };
+        let device = plain_device();
+        let input = Seq2SeqInput::new(&batch, &device);
+        let encoded = model.encode(&input);
+        let predictions = model.decode(&encoded, &input, &Tensor::zeros([1, 2], &device));
+        let last = values(predictions).unwrap()[3..6].to_vec();
+        for (a, b) in ours.iter().zip(&last) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        let wrong = InfoState {
+            state: vec![0.0; 4],
+            ..delayed
+        };
+        assert!(dolps.encode(&wrong).is_err());
+    }
+}
