@@ -287,8 +287,35 @@ fn run(
     }
     let options = train_options(runs_dir, quiet, stop_after);
     let outcome = trainer::train(&spec, &options).map_err(|e| e.with_origin(&origin(spec_path)))?;
-    report(&outcome, spec.train.total_steps, &options)
+    let code = report(&outcome, spec.train.total_steps, &options)?;
+    if spec_path.is_some() || outcome.summary.status == RunStatus::Interrupted {
+        return Ok(code);
+    }
+    // The default demo: the same budget for the SACAS baseline, then both results.
+    if !quiet {
+        to_stderr("deer: now SACAS on the same task and budget (configs/default-sacas.toml)");
+    }
+    let baseline = RunSpec::from_toml_str(crate::DEFAULT_BASELINE_SPEC, BASELINE_ORIGIN)?;
+    let other =
+        trainer::train(&baseline, &options).map_err(|e| e.with_origin(BASELINE_ORIGIN))?;
+    let code = report(&other, baseline.train.total_steps, &options)?;
+    let last = |o: &trainer::RunOutcome| {
+        o.summary
+            .evals
+            .last()
+            .map_or_else(|| "-".to_string(), |e| format!("{:.1} ± {:.1}", e.mean, e.std))
+    };
+    print_lines([format!(
+        "final eval return, Pendulum with a constant delay of 4, {} steps each: DEER {}, SACAS {}",
+        spec.train.total_steps,
+        last(&outcome),
+        last(&other)
+    )])?;
+    Ok(code)
 }
+
+/// Where the embedded baseline of the default demo says it comes from in messages.
+const BASELINE_ORIGIN: &str = "<embedded default baseline spec>";
 
 /// Collects the dataset `spec_path` describes and writes it to `out`.
 fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result<()> {
@@ -307,7 +334,7 @@ fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     }
     let data = spec
-        .collect(!quiet)
+        .collect(&crate::ArtifactStore::from_env(), !quiet)
         .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
     data.save(&out)?;
     let mut lines = vec![format!(
@@ -336,7 +363,7 @@ fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result
 fn pretrain(spec_path: &Path, out_dir: &Path, quiet: bool) -> crate::Result<()> {
     let spec = crate::encoders::gru_seq2seq::pretrain::PretrainSpec::from_file(spec_path)?;
     let outcome = spec
-        .run(out_dir, !quiet)
+        .run(out_dir, &crate::ArtifactStore::from_env(), !quiet)
         .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
     let s = &outcome.summary;
     let mut lines = vec![
@@ -504,6 +531,23 @@ fn write_line(out: &mut impl Write, line: &str) -> crate::Result<bool> {
 fn check(path: &Path) -> crate::Result<()> {
     let origin = path.display().to_string();
     let spec = RunSpec::from_file(path)?;
+    let missing = spec
+        .encoder
+        .missing_artifacts(&crate::ArtifactStore::from_env())
+        .map_err(|e| e.with_origin(&origin))?;
+    if !missing.is_empty() {
+        // Building the encoder needs stages a run builds first (minutes); say so instead.
+        return print_lines([
+            format!("ok: {origin}"),
+            format!("  run name: {}", spec.run_name()),
+            format!(
+                "  encoder: {} (not built yet; `deer run` first builds: {})",
+                spec.encoder.label(),
+                missing.join(", ")
+            ),
+            format!("resolved spec:\n{}", spec.to_toml()?),
+        ]);
+    }
     let mut parts = spec.build().map_err(|e| e.with_origin(&origin))?;
     // One reset runs the initial fill, as a run would.
     parts

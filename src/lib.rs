@@ -17,5 +17,9 @@ pub use deer_core::*;
 pub use deer_encoders as encoders;
 pub use deer_envs as envs;
 
-/// The embedded default run spec: what `deer run` runs without an argument.
+/// The embedded default run spec: what `deer run` runs without an argument (DEER).
 pub const DEFAULT_SPEC: &str = include_str!("../configs/default.toml");
+
+/// The embedded baseline of the default demo: SACAS with [`DEFAULT_SPEC`]'s budget, which
+/// `deer run` without an argument runs second.
+pub const DEFAULT_BASELINE_SPEC: &str = include_str!("../configs/default-sacas.toml");

@@ -14,6 +14,10 @@
 //! episodes = 5
 //! ```
 //!
+//! A source `policy = "expert"` carries the run spec of its expert instead (a table
+//! `[sources.train]`): the expert is trained first, as a cached artifact
+//! ([`crate::artifacts`]), and reused by every dataset that names the same spec.
+//!
 //! Episodes are collected undelayed, as the paper's pretraining data is. Episode `k` of
 //! source `j` resets the env with a seed derived from the spec's seed, `j` and `k`, so a
 //! spec reproduces its dataset.
@@ -25,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent};
+use crate::artifacts::ArtifactStore;
 use crate::encoder::Encoder;
 use crate::env::Env;
 use crate::error::{Error, Result};
@@ -36,7 +41,11 @@ use crate::run_dir::RunDir;
 use crate::run_spec::RunSpec;
 use crate::spec::EnvSpec;
 use crate::spec_file;
+use crate::trainer::{self, TrainOptions};
 use crate::trajectories::{Episode, Trajectories};
+
+/// The trajectory file of a dataset artifact.
+pub const DATASET_FILE: &str = "data.safetensors";
 
 /// A dataset: an env and the sources its episodes come from.
 #[derive(Debug, Serialize, Deserialize)]
@@ -52,7 +61,7 @@ pub struct DatasetSpec {
 }
 
 /// Where some of a dataset's episodes come from; the `policy` key picks the kind.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize)]
 #[serde(tag = "policy", rename_all = "snake_case", deny_unknown_fields)]
 pub enum SourceSpec {
     /// Actions uniform in the action space's bounds (the paper's random trajectories).
@@ -73,6 +82,17 @@ pub enum SourceSpec {
         #[serde(default = "default_true")]
         deterministic: bool,
     },
+    /// An agent trained by the run spec `train` (the paper's expert: SAC on the undelayed
+    /// env), trained on first use and kept as an artifact.
+    Expert {
+        /// Episodes to collect.
+        episodes: u64,
+        /// Use the agent's deterministic (mean) action (default true).
+        #[serde(default = "default_true")]
+        deterministic: bool,
+        /// The expert's run spec.
+        train: Box<RunSpec>,
+    },
 }
 
 fn default_true() -> bool {
@@ -83,7 +103,9 @@ impl SourceSpec {
     /// The number of episodes this source adds.
     pub fn episodes(&self) -> u64 {
         match self {
-            SourceSpec::Random { episodes } | SourceSpec::Checkpoint { episodes, .. } => *episodes,
+            SourceSpec::Random { episodes }
+            | SourceSpec::Checkpoint { episodes, .. }
+            | SourceSpec::Expert { episodes, .. } => *episodes,
         }
     }
 
@@ -94,6 +116,9 @@ impl SourceSpec {
             SourceSpec::Checkpoint { run, episodes, .. } => {
                 format!("checkpoint {} x{episodes}", run.display())
             }
+            SourceSpec::Expert {
+                train, episodes, ..
+            } => format!("expert {} x{episodes}", train.run_name()),
         }
     }
 }
@@ -123,19 +148,37 @@ impl DatasetSpec {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// The dataset as a cached artifact of `store` (collected, and its experts trained,
+    /// if missing): the path of its trajectory file.
+    pub fn build_artifact(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
+        let spec = toml::to_string(self)
+            .map_err(|e| Error::Other(format!("cannot write the dataset spec as TOML: {e}")))?;
+        let quiet = Progress::new(1, progress);
+        let dir = store.get_or_build("dataset", &spec, "dataset", &quiet, |dir| {
+            self.collect(store, progress)?.save(&dir.join(DATASET_FILE))
+        })?;
+        Ok(dir.join(DATASET_FILE))
+    }
+
     /// Collects every source's episodes, in order, into one dataset whose metadata records
-    /// the env spec, the sources and the seed.
-    pub fn collect(&self, progress: bool) -> Result<Trajectories> {
+    /// the env spec, the sources and the seed; experts missing from `store` are trained.
+    pub fn collect(&self, store: &ArtifactStore, progress: bool) -> Result<Trajectories> {
         let mut env = self.env.build()?;
         let (obs_dim, action_dim) = (env.observation_space().dim(), env.action_space().dim());
         let mut data = Trajectories::new(obs_dim, action_dim);
         let total = self.sources.iter().map(SourceSpec::episodes).sum();
+        let mut policies = Vec::with_capacity(self.sources.len());
+        for (j, source) in self.sources.iter().enumerate() {
+            let seed = derive_seed(self.seed, &format!("source{j}"));
+            policies.push((
+                seed,
+                SourcePolicy::new(source, &*env, seed, store, progress)?,
+            ));
+        }
         let bar = Progress::counting(total, progress, "episodes");
         let start = std::time::Instant::now();
         let mut done = 0;
-        for (j, source) in self.sources.iter().enumerate() {
-            let seed = derive_seed(self.seed, &format!("source{j}"));
-            let mut policy = SourcePolicy::new(source, &*env, seed)?;
+        for (source, (seed, mut policy)) in self.sources.iter().zip(policies) {
             for k in 0..source.episodes() {
                 let reset_seed = derive_seed(seed, &format!("episode{k}"));
                 collect_episode(env.as_mut(), &mut policy, reset_seed, &mut data)?;
@@ -173,7 +216,13 @@ enum SourcePolicy {
 }
 
 impl SourcePolicy {
-    fn new(source: &SourceSpec, env: &dyn Env, seed: u64) -> Result<Self> {
+    fn new(
+        source: &SourceSpec,
+        env: &dyn Env,
+        seed: u64,
+        store: &ArtifactStore,
+        progress: bool,
+    ) -> Result<Self> {
         match source {
             SourceSpec::Random { .. } => Ok(Self::Random {
                 space: env.action_space().clone(),
@@ -181,44 +230,61 @@ impl SourcePolicy {
             }),
             SourceSpec::Checkpoint {
                 run, deterministic, ..
+            } => Self::from_run(run, env, *deterministic),
+            SourceSpec::Expert {
+                train,
+                deterministic,
+                ..
             } => {
-                let dir = RunDir::open(run)?;
-                let spec = RunSpec::from_file(&dir.spec_path())?;
-                let components = spec.build()?;
-                let (obs, act) = (
-                    components.env.observation_space().dim(),
-                    components.env.action_space().dim(),
-                );
-                if (obs, act) != (env.observation_space().dim(), env.action_space().dim()) {
-                    return Err(Error::spec(format!(
-                        "the agent of {} acts on {obs}-d observations with {act}-d actions; \
-                         the dataset's env has {}-d and {}-d",
-                        run.display(),
-                        env.observation_space().dim(),
-                        env.action_space().dim()
-                    )));
-                }
-                let checkpoint = dir.checkpoint_path();
-                let (mut agent, mut encoder) = (components.agent, components.encoder);
-                agent.load(&checkpoint).map_err(|e| {
-                    Error::Other(format!(
-                        "loading the agent of {} (train it with `deer run` first): {e}",
-                        run.display()
-                    ))
+                let spec = train.to_toml()?;
+                let bar = Progress::new(1, progress);
+                let dir = store.get_or_build("expert", &spec, "expert", &bar, |dir| {
+                    let mut options = TrainOptions::new(dir);
+                    options.progress = progress;
+                    trainer::train(train, &options).map(|_| ())
                 })?;
-                encoder.load(&checkpoint.join(crate::trainer::ENCODER_DIR))?;
-                Ok(Self::Agent {
-                    encoder,
-                    agent,
-                    mode: if *deterministic {
-                        ActMode::Deterministic
-                    } else {
-                        ActMode::Explore
-                    },
-                    action_dim: act,
-                })
+                Self::from_run(&dir.join(train.run_name()), env, *deterministic)
             }
         }
+    }
+
+    /// The agent of the run folder `run`, from its checkpoint.
+    fn from_run(run: &Path, env: &dyn Env, deterministic: bool) -> Result<Self> {
+        let dir = RunDir::open(run)?;
+        let spec = RunSpec::from_file(&dir.spec_path())?;
+        let components = spec.build()?;
+        let (obs, act) = (
+            components.env.observation_space().dim(),
+            components.env.action_space().dim(),
+        );
+        if (obs, act) != (env.observation_space().dim(), env.action_space().dim()) {
+            return Err(Error::spec(format!(
+                "the agent of {} acts on {obs}-d observations with {act}-d actions; \
+                 the dataset's env has {}-d and {}-d",
+                run.display(),
+                env.observation_space().dim(),
+                env.action_space().dim()
+            )));
+        }
+        let checkpoint = dir.checkpoint_path();
+        let (mut agent, mut encoder) = (components.agent, components.encoder);
+        agent.load(&checkpoint).map_err(|e| {
+            Error::Other(format!(
+                "loading the agent of {} (train it with `deer run` first): {e}",
+                run.display()
+            ))
+        })?;
+        encoder.load(&checkpoint.join(crate::trainer::ENCODER_DIR))?;
+        Ok(Self::Agent {
+            encoder,
+            agent,
+            mode: if deterministic {
+                ActMode::Deterministic
+            } else {
+                ActMode::Explore
+            },
+            action_dim: act,
+        })
     }
 
     fn act(&mut self, state: &[f32], time: u64) -> Result<Vec<f32>> {
@@ -292,7 +358,10 @@ mod tests {
             "d.toml",
         )
         .unwrap();
-        assert_eq!(spec.sources[0], SourceSpec::Random { episodes: 3 });
+        assert!(matches!(
+            spec.sources[0],
+            SourceSpec::Random { episodes: 3 }
+        ));
         assert!(matches!(
             spec.sources[1],
             SourceSpec::Checkpoint {
@@ -321,17 +390,18 @@ mod tests {
             "d.toml",
         )
         .unwrap();
-        let data = spec.collect(false).unwrap();
+        let store = ArtifactStore::new(tempfile::tempdir().unwrap().path());
+        let data = spec.collect(&store, false).unwrap();
         assert_eq!((data.episodes(), data.steps()), (4, 20));
         assert!(data.iter().all(|e| e.truncated[4] && !e.truncated[3]));
-        assert_eq!(data, spec.collect(false).unwrap());
+        assert_eq!(data, spec.collect(&store, false).unwrap());
         assert_eq!(data.metadata["sources"], "random x4");
         let missing = DatasetSpec::from_toml_str(
             "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"checkpoint\"\nrun = \"/no/such/run\"\nepisodes = 1\n",
             "d.toml",
         )
         .unwrap();
-        let err = missing.collect(false).unwrap_err().to_string();
+        let err = missing.collect(&store, false).unwrap_err().to_string();
         assert!(err.contains("/no/such/run"), "{err}");
     }
 }

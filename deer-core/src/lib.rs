@@ -6,6 +6,7 @@
 //! compiles in seconds. See `ARCHITECTURE.md` at the repository root for the map.
 
 pub mod agent;
+pub mod artifacts;
 pub mod dataset_spec;
 pub mod delay;
 pub mod delayed_env;
@@ -33,6 +34,7 @@ pub mod trainer;
 pub mod trajectories;
 
 pub use agent::{ActMode, Agent, AgentContext, Metrics, Transition};
+pub use artifacts::ArtifactStore;
 pub use dataset_spec::{DatasetSpec, SourceSpec};
 pub use delay::{DelayEvent, DelayModel};
 pub use delayed_env::{DelayedEnv, DelayedStep, FillPolicy};

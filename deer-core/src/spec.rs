@@ -8,6 +8,7 @@
 use std::fmt::Debug;
 
 use crate::agent::{Agent, AgentContext};
+use crate::artifacts::ArtifactStore;
 use crate::delay::DelayModel;
 use crate::encoder::{Encoder, EncoderContext};
 use crate::env::Env;
@@ -84,6 +85,21 @@ pub trait DelaySpec: Debug + Send + Sync {
 pub trait EncoderSpec: Debug + Send + Sync {
     /// Builds the encoder.
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>>;
+
+    /// Builds, as cached artifacts of `store`, what [`EncoderSpec::build`] needs and is
+    /// missing (e.g. pretrains the encoder's network); the trainer calls it before building.
+    /// The default needs nothing.
+    fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
+        let _ = (store, progress);
+        Ok(())
+    }
+
+    /// The stages [`EncoderSpec::prepare`] would build (empty when all are in `store`), so
+    /// `deer check` can say what a run would build first instead of building it.
+    fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
+        let _ = store;
+        Ok(Vec::new())
+    }
 
     /// A short label for run names.
     fn label(&self) -> String {

@@ -26,6 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent, Metrics, Transition};
+use crate::artifacts::ArtifactStore;
 use crate::delayed_env::DelayedEnv;
 use crate::encoder::Encoder;
 use crate::error::{Error, Result};
@@ -135,6 +136,8 @@ pub const ENCODER_DIR: &str = "encoder";
 pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
     spec.validate()?;
     let resolved = spec.to_toml()?;
+    spec.encoder
+        .prepare(&ArtifactStore::from_env(), options.progress)?;
     let mut components = spec.build()?;
     // The first reset runs the initial fill: a delay too long for the episodes fails here,
     // before anything is written.

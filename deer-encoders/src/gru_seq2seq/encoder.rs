@@ -10,62 +10,126 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use deer_core::{Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result};
+use deer_core::{ArtifactStore, Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result};
 use serde::{Deserialize, Serialize};
 
 use super::model::{Encoded, Seq2Seq, Seq2SeqInput};
-use super::pretrain::ModelInfo;
+use super::pretrain::{ModelInfo, PretrainSpec};
 use crate::info_state_dataset::Seq2SeqBatch;
 use crate::nn::tensor::{plain_device, values};
 
-/// DEER's encoder: the pretrained seq2seq's representation `h_{d+1}` (`K1` values).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+/// Which pretrained seq2seq an encoder uses: a pretraining folder (`checkpoint`), or a
+/// pretraining spec (`[encoder.pretrain]`) whose checkpoint is a cached artifact, pretrained
+/// (with its dataset collected and its expert trained) the first time a run needs it.
+#[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct GruSeq2SeqEncoderSpec {
-    /// The pretraining folder (`deer pretrain`), e.g. `pretrained/pendulum-mimic__k256__d8__s0`.
-    pub checkpoint: PathBuf,
+pub struct PretrainedSeq2Seq {
+    /// A pretraining folder (`deer pretrain`), e.g. `pretrained/pendulum-mimic__k256__d8__s0`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<PathBuf>,
+    /// A pretraining spec, instead of `checkpoint`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pretrain: Option<PretrainSpec>,
 }
+
+impl PretrainedSeq2Seq {
+    /// The checkpoint folder; an error if the pretraining artifact is not built yet.
+    fn resolve(&self, store: &ArtifactStore) -> Result<PathBuf> {
+        match (&self.checkpoint, &self.pretrain) {
+            (Some(dir), None) => Ok(dir.clone()),
+            (None, Some(pretrain)) => pretrain.built_artifact(store)?.ok_or_else(|| {
+                Error::spec(format!(
+                    "the encoder's pretraining (in {}) has not run yet; `deer run` runs it first",
+                    store.root().display()
+                ))
+            }),
+            _ => Err(Error::spec(
+                "a seq2seq encoder needs either `checkpoint` (a pretraining folder) or \
+                 [encoder.pretrain] (a pretraining spec), not both or neither",
+            )),
+        }
+    }
+
+    fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
+        match &self.pretrain {
+            Some(pretrain) => {
+                pretrain.validate()?;
+                pretrain.build_artifact(store, progress).map(|_| ())
+            }
+            None => Ok(()),
+        }
+    }
+
+    fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
+        match &self.pretrain {
+            Some(pretrain) if pretrain.built_artifact(store)?.is_none() => Ok(vec![
+                "the pretrained seq2seq (and its dataset and expert, if missing)".into(),
+            ]),
+            _ => Ok(Vec::new()),
+        }
+    }
+}
+
+/// DEER's encoder: the pretrained seq2seq's representation `h_{d+1}` (`K1` values).
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct GruSeq2SeqEncoderSpec(pub PretrainedSeq2Seq);
 
 #[typetag::serde(name = "gru_seq2seq")]
 impl EncoderSpec for GruSeq2SeqEncoderSpec {
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+        let dir = self.0.resolve(&ArtifactStore::from_env())?;
         Ok(Box::new(Seq2SeqEncoder::load(
-            &self.checkpoint,
+            &dir,
             ctx,
             Output::Representation,
         )?))
+    }
+
+    fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
+        self.0.prepare(store, progress)
+    }
+
+    fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
+        self.0.missing_artifacts(store)
     }
 }
 
 deer_core::register_plugin!(
     Encoder,
     "gru_seq2seq",
-    "DEER: a pretrained GRU seq2seq's representation of the info state (frozen; `checkpoint`)"
+    "DEER: a pretrained GRU seq2seq's representation of the info state (frozen; `checkpoint` or [encoder.pretrain])"
 );
 
 /// DOLPS's encoder: the pretrained seq2seq's prediction of the current state, `ŝ_{t+d}`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PredictedStateEncoderSpec {
-    /// The pretraining folder (`deer pretrain`).
-    pub checkpoint: PathBuf,
-}
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct PredictedStateEncoderSpec(pub PretrainedSeq2Seq);
 
 #[typetag::serde(name = "predicted_state")]
 impl EncoderSpec for PredictedStateEncoderSpec {
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+        let dir = self.0.resolve(&ArtifactStore::from_env())?;
         Ok(Box::new(Seq2SeqEncoder::load(
-            &self.checkpoint,
+            &dir,
             ctx,
             Output::PredictedState,
         )?))
+    }
+
+    fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
+        self.0.prepare(store, progress)
+    }
+
+    fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
+        self.0.missing_artifacts(store)
     }
 }
 
 deer_core::register_plugin!(
     Encoder,
     "predicted_state",
-    "DOLPS: a pretrained seq2seq decoder's prediction of the current state (`checkpoint`)"
+    "DOLPS: a pretrained seq2seq decoder's prediction of the current state (`checkpoint` or [encoder.pretrain])"
 );
 
 /// What a [`Seq2SeqEncoder`] returns.

@@ -5,5 +5,7 @@ pub mod encoder;
 pub mod model;
 pub mod pretrain;
 
-pub use encoder::{GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, Seq2SeqEncoder};
+pub use encoder::{
+    GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
+};
 pub use model::{Attention, EmbeddingActivation, Seq2Seq, Seq2SeqConfig, Seq2SeqInput};

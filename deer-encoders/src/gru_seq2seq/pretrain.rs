@@ -26,7 +26,7 @@ use burn::tensor::TensorData;
 use deer_core::metrics::MetricsWriter;
 use deer_core::progress::Progress;
 use deer_core::run_dir::RunDir;
-use deer_core::{Error, Result, Trajectories};
+use deer_core::{ArtifactStore, DatasetSpec, Error, Result, Trajectories};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -38,13 +38,16 @@ use crate::nn::AdamSettings;
 use crate::nn::store;
 use crate::nn::tensor::{plain_device, scalar, train_device};
 
+/// The artifact kind of a pretrained checkpoint.
+pub const ARTIFACT_KIND: &str = "seq2seq";
 /// The checkpoint's weights file.
 pub const MODEL_FILE: &str = "model.safetensors";
 /// The checkpoint's sizes file.
 pub const MODEL_INFO_FILE: &str = "model.toml";
 
-/// What `deer pretrain` does.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// What `deer pretrain` does. The data is a trajectory file (`dataset`) or a dataset spec
+/// (`[collect]`, collected as a cached artifact on first use).
+#[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PretrainSpec {
     /// The root seed of the initial weights, the split, the shuffles and the teacher-forcing
@@ -52,7 +55,11 @@ pub struct PretrainSpec {
     #[serde(default)]
     pub seed: u64,
     /// The trajectory file (`deer collect`); relative paths are from the working folder.
-    pub dataset: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<PathBuf>,
+    /// The dataset spec to collect instead of `dataset`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collect: Option<DatasetSpec>,
     /// `D`, the longest information state to train on: pairs for every delay `1..=D`
     /// (default 8, the paper's largest constant delay).
     #[serde(default = "default_max_delay")]
@@ -215,6 +222,12 @@ impl PretrainSpec {
 
     /// Checks the settings.
     pub fn validate(&self) -> Result<()> {
+        if self.dataset.is_some() == self.collect.is_some() {
+            return Err(Error::spec(
+                "give the pretraining data as either `dataset` (a trajectory file) or \
+                 `[collect]` (a dataset spec), not both or neither",
+            ));
+        }
         self.model.validate()?;
         let t = &self.train;
         if self.max_delay == 0 || t.epochs == 0 || t.batch_size == 0 {
@@ -237,43 +250,102 @@ impl PretrainSpec {
         Ok(())
     }
 
-    /// The output folder's name, e.g. `pendulum-mimic__k256__d8__s0`.
+    /// The output folder's name, e.g. `pendulum-mimic__k256__d8__s0` (`collected__...` for
+    /// a `[collect]` dataset).
     pub fn name(&self) -> String {
         let stem = self
             .dataset
-            .file_stem()
-            .map_or_else(|| "dataset".into(), |s| s.to_string_lossy().into_owned());
+            .as_ref()
+            .and_then(|d| d.file_stem())
+            .map_or_else(|| "collected".into(), |s| s.to_string_lossy().into_owned());
         format!(
             "{stem}__k{}__d{}__s{}",
             self.model.hidden, self.max_delay, self.seed
         )
     }
 
-    /// Pretrains into a fresh folder under `out_dir`.
-    pub fn run(&self, out_dir: &Path, progress: bool) -> Result<PretrainOutcome> {
-        let data = Trajectories::load(&self.dataset)?;
-        let dataset = InfoStateDataset::new(
+    /// The spec as TOML, which keys its artifact.
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self)
+            .map_err(|e| Error::Other(format!("cannot write the pretraining spec as TOML: {e}")))
+    }
+
+    /// The trajectory file: `dataset`, or the `[collect]` dataset's artifact (collected if
+    /// missing).
+    fn dataset_path(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
+        match (&self.dataset, &self.collect) {
+            (Some(path), _) => Ok(path.clone()),
+            (None, Some(collect)) => collect.build_artifact(store, progress),
+            (None, None) => Err(Error::spec(
+                "a pretraining spec needs `dataset` or `[collect]`",
+            )),
+        }
+    }
+
+    /// Pretrains into a fresh folder under `out_dir` (a `[collect]` dataset comes from, or
+    /// goes into, `store`).
+    pub fn run(
+        &self,
+        out_dir: &Path,
+        store: &ArtifactStore,
+        progress: bool,
+    ) -> Result<PretrainOutcome> {
+        let dataset = self.dataset_path(store, progress)?;
+        let data = Trajectories::load(&dataset)?;
+        let dir = RunDir::create(out_dir, &self.name())?;
+        let summary = self.train_into(dir.path(), data, &dataset, progress)?;
+        Ok(PretrainOutcome {
+            dir: dir.path().to_path_buf(),
+            summary,
+        })
+    }
+
+    /// The pretrained checkpoint as a cached artifact of `store` (pretrained, and its data
+    /// collected, if missing): its folder.
+    pub fn build_artifact(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
+        let spec = self.to_toml()?;
+        let bar = Progress::new(1, progress);
+        store.get_or_build(ARTIFACT_KIND, &spec, "pretrained seq2seq", &bar, |dir| {
+            let dataset = self.dataset_path(store, progress)?;
+            let data = Trajectories::load(&dataset)?;
+            self.train_into(dir, data, &dataset, progress).map(|_| ())
+        })
+    }
+
+    /// The artifact folder of this pretraining, if it was built.
+    pub fn built_artifact(&self, store: &ArtifactStore) -> Result<Option<PathBuf>> {
+        Ok(store.built(ARTIFACT_KIND, &self.to_toml()?))
+    }
+
+    /// Pretrains on `data` (read from `dataset`) and writes everything into `dir`, which
+    /// exists; the checkpoint last.
+    fn train_into(
+        &self,
+        dir: &Path,
+        data: Trajectories,
+        dataset: &Path,
+        progress: bool,
+    ) -> Result<PretrainSummary> {
+        let dataset_pairs = InfoStateDataset::new(
             data,
             self.max_delay,
             self.validation_fraction,
             deer_core::rng::derive_seed(self.seed, "split"),
         )?;
-        if dataset.train().is_empty() {
+        if dataset_pairs.train().is_empty() {
             return Err(Error::spec(format!(
                 "{} has no training pair (episodes too short, or all held out)",
-                self.dataset.display()
+                dataset.display()
             )));
         }
-        let dir = RunDir::create(out_dir, &self.name())?;
-        let spec_toml = toml::to_string(self)
-            .map_err(|e| Error::Other(format!("cannot write the spec as TOML: {e}")))?;
-        RunDir::write_atomic(&dir.spec_path(), spec_toml.as_bytes())?;
-        let mut metrics = MetricsWriter::create(&dir.metrics_path())?;
+        let dataset = dataset_pairs;
+        RunDir::write_atomic(&dir.join("spec.toml"), self.to_toml()?.as_bytes())?;
+        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
         let mut trainer = Trainer::new(self, &dataset);
         let summary = trainer.run(&mut metrics, progress)?;
         metrics.flush()?;
         let json = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
-        RunDir::write_atomic(&dir.summary_path(), &json)?;
+        RunDir::write_atomic(&dir.join("summary.json"), &json)?;
         let info = ModelInfo {
             state_dim: dataset.trajectories().obs_dim(),
             action_dim: dataset.trajectories().action_dim(),
@@ -282,15 +354,12 @@ impl PretrainSpec {
         };
         let info_toml = toml::to_string(&info)
             .map_err(|e| Error::Other(format!("cannot write the model sizes: {e}")))?;
-        let weights = dir.path().join(MODEL_FILE);
+        let weights = dir.join(MODEL_FILE);
         let tmp = weights.with_extension("partial");
         store::save(&trainer.best, &tmp)?;
-        RunDir::write_atomic(&dir.path().join(MODEL_INFO_FILE), info_toml.as_bytes())?;
+        RunDir::write_atomic(&dir.join(MODEL_INFO_FILE), info_toml.as_bytes())?;
         std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
-        Ok(PretrainOutcome {
-            dir: dir.path().to_path_buf(),
-            summary,
-        })
+        Ok(summary)
     }
 }
 

@@ -1,0 +1,139 @@
+//! [`ArtifactStore`]: the outputs of pipeline stages (a trained expert, a dataset, a
+//! pretrained encoder), each in a folder keyed by a hash of the spec that made it.
+//!
+//! A stage whose folder exists is reused (a sweep over delays pretrains its encoder once,
+//! an interrupted sweep picks up where it stopped); a missing one is built in a
+//! `<key>.partial-<pid>` folder and renamed into place only when complete, with its spec
+//! written inside as `artifact.toml`. A crashed build leaves only a `.partial` folder,
+//! which is never taken as good (the next build of that key clears it).
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::progress::Progress;
+use crate::rng::derive_seed;
+
+/// The file a complete artifact holds its spec in.
+pub const SPEC_FILE: &str = "artifact.toml";
+
+/// The environment variable that moves the store (default `.deer/artifacts`, relative to
+/// the working folder).
+pub const ROOT_VAR: &str = "DEER_ARTIFACTS";
+
+/// A folder of artifacts.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ArtifactStore {
+    root: PathBuf,
+}
+
+impl ArtifactStore {
+    /// The store at `root`.
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+
+    /// The store at `$DEER_ARTIFACTS`, or `.deer/artifacts` when it is unset.
+    pub fn from_env() -> Self {
+        Self::new(
+            std::env::var_os(ROOT_VAR)
+                .map_or_else(|| PathBuf::from(".deer/artifacts"), PathBuf::from),
+        )
+    }
+
+    /// The store's folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The key of a `kind` artifact made by `spec` (its TOML): `kind-<16 hex digits>`.
+    pub fn key(kind: &str, spec: &str) -> String {
+        let hash = derive_seed(derive_seed(0, kind), spec);
+        format!("{kind}-{hash:016x}")
+    }
+
+    /// The folder of the `kind` artifact of `spec`, if it was built.
+    pub fn built(&self, kind: &str, spec: &str) -> Option<PathBuf> {
+        let dir = self.root.join(Self::key(kind, spec));
+        dir.join(SPEC_FILE).is_file().then_some(dir)
+    }
+
+    /// The folder of the `kind` artifact of `spec`, built by `build` (given an empty folder
+    /// to fill) if it is missing; `what` names the stage in the lines printed to `progress`.
+    pub fn get_or_build(
+        &self,
+        kind: &str,
+        spec: &str,
+        what: &str,
+        progress: &Progress,
+        build: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<PathBuf> {
+        let key = Self::key(kind, spec);
+        if let Some(dir) = self.built(kind, spec) {
+            progress.println(&format!("{what}: reusing {}", dir.display()));
+            return Ok(dir);
+        }
+        std::fs::create_dir_all(&self.root).map_err(|e| Error::io(&self.root, e))?;
+        let partial = self
+            .root
+            .join(format!("{key}.partial-{}", std::process::id()));
+        if partial.exists() {
+            std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
+        }
+        std::fs::create_dir(&partial).map_err(|e| Error::io(&partial, e))?;
+        progress.println(&format!(
+            "{what}: building {}",
+            self.root.join(&key).display()
+        ));
+        build(&partial)?;
+        std::fs::write(partial.join(SPEC_FILE), spec).map_err(|e| Error::io(&partial, e))?;
+        let dir = self.root.join(&key);
+        match std::fs::rename(&partial, &dir) {
+            Ok(()) => Ok(dir),
+            // Another process finished the same artifact first: keep theirs.
+            Err(_) if dir.join(SPEC_FILE).is_file() => {
+                std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
+                Ok(dir)
+            }
+            Err(e) => Err(Error::io(&dir, e)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn an_artifact_is_built_once_and_a_failed_build_leaves_nothing_taken_as_good() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = ArtifactStore::new(dir.path().join("store"));
+        let quiet = Progress::new(1, false);
+        let failed = store.get_or_build("data", "a = 1", "data", &quiet, |d| {
+            std::fs::write(d.join("half"), "x").unwrap();
+            Err(Error::Other("crashed".into()))
+        });
+        assert!(failed.is_err());
+        assert!(store.built("data", "a = 1").is_none());
+        let mut builds = 0;
+        for _ in 0..2 {
+            let path = store
+                .get_or_build("data", "a = 1", "data", &quiet, |d| {
+                    builds += 1;
+                    std::fs::write(d.join("out"), "ok").map_err(|e| Error::io(d, e))
+                })
+                .unwrap();
+            assert_eq!(std::fs::read_to_string(path.join("out")).unwrap(), "ok");
+        }
+        assert_eq!(builds, 1);
+        assert_ne!(
+            ArtifactStore::key("data", "a = 1"),
+            ArtifactStore::key("data", "a = 2")
+        );
+        assert_ne!(
+            ArtifactStore::key("data", "a = 1"),
+            ArtifactStore::key("model", "a = 1")
+        );
+    }
+}
