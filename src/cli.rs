@@ -296,14 +296,13 @@ fn run(
         to_stderr("deer: now SACAS on the same task and budget (configs/default-sacas.toml)");
     }
     let baseline = RunSpec::from_toml_str(crate::DEFAULT_BASELINE_SPEC, BASELINE_ORIGIN)?;
-    let other =
-        trainer::train(&baseline, &options).map_err(|e| e.with_origin(BASELINE_ORIGIN))?;
+    let other = trainer::train(&baseline, &options).map_err(|e| e.with_origin(BASELINE_ORIGIN))?;
     let code = report(&other, baseline.train.total_steps, &options)?;
     let last = |o: &trainer::RunOutcome| {
-        o.summary
-            .evals
-            .last()
-            .map_or_else(|| "-".to_string(), |e| format!("{:.1} ± {:.1}", e.mean, e.std))
+        o.summary.evals.last().map_or_else(
+            || "-".to_string(),
+            |e| format!("{:.1} ± {:.1}", e.mean, e.std),
+        )
     };
     print_lines([format!(
         "final eval return, Pendulum with a constant delay of 4, {} steps each: DEER {}, SACAS {}",

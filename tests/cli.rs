@@ -168,22 +168,44 @@ fn delay_trace_prints_json_lines_within_the_paper_bounds() {
 }
 
 #[test]
-fn run_without_a_spec_runs_the_default_demo() {
+fn run_without_a_spec_runs_the_default_demo_deer_end_to_end_then_sacas() {
     let dir = tempfile::tempdir().unwrap();
     let out = deer(&["run", "--runs-dir", "runs"], dir.path());
     assert!(out.status.success(), "{}", stderr(&out));
-    let text = stdout(&out);
-    assert!(text.contains("final eval return"), "{text}");
-    let run = dir.path().join("runs/pendulum__random__const4__s0");
-    for file in [
-        "spec.toml",
-        "metrics.csv",
-        "summary.json",
-        "checkpoint/random_agent.json",
+    let log = stderr(&out);
+    assert!(log.contains("running the embedded default demo"), "{log}");
+    for stage in [
+        "expert: building",
+        "dataset: building",
+        "pretrained seq2seq: building",
     ] {
-        assert!(run.join(file).is_file(), "{file} missing");
+        assert!(log.contains(stage), "{stage} missing from:\n{log}");
     }
-    assert!(stderr(&out).contains("running the embedded default demo"));
+    let text = stdout(&out);
+    assert!(
+        text.contains(
+            "final eval return, Pendulum with a constant delay of 4, 10000 steps each: DEER "
+        ),
+        "{text}"
+    );
+    for run in [
+        "pendulum__sac-gru_seq2seq__const4__s1",
+        "pendulum__sac-augmented__const4__s1",
+    ] {
+        let run = dir.path().join("runs").join(run);
+        for file in [
+            "spec.toml",
+            "metrics.csv",
+            "summary.json",
+            "checkpoint/actor.safetensors",
+        ] {
+            assert!(
+                run.join(file).is_file(),
+                "{}: {file} missing",
+                run.display()
+            );
+        }
+    }
 }
 
 #[test]

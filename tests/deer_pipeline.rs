@@ -1,0 +1,221 @@
+//! DEER end to end through the CLI on a tiny budget: an inline pretraining spec whose
+//! dataset has an expert source builds the expert, the dataset and the seq2seq as cached
+//! artifacts on the first run; later runs (another seed, the DOLPS encoder) reuse them.
+
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
+mod common;
+
+use common::{deer, stderr, stdout};
+
+/// A DEER run spec on Pendulum at constant delay 2 with `encoder` (`gru_seq2seq` or
+/// `predicted_state`) and a pretraining small enough for a test.
+fn spec(encoder: &str, seed: u64) -> String {
+    format!(
+        r#"seed = {seed}
+[env]
+type = "pendulum"
+[delay]
+type = "constant"
+delay = 2
+[encoder]
+type = "{encoder}"
+[encoder.pretrain]
+max_delay = 3
+[encoder.pretrain.model]
+hidden = 8
+embedding = 4
+[encoder.pretrain.train]
+epochs = 2
+batches_per_epoch = 4
+batch_size = 16
+validation_pairs = 64
+[encoder.pretrain.collect.env]
+type = "pendulum"
+[[encoder.pretrain.collect.sources]]
+policy = "random"
+episodes = 3
+[[encoder.pretrain.collect.sources]]
+policy = "expert"
+episodes = 1
+[encoder.pretrain.collect.sources.train]
+seed = 5
+[encoder.pretrain.collect.sources.train.env]
+type = "pendulum"
+[encoder.pretrain.collect.sources.train.agent]
+type = "random"
+[encoder.pretrain.collect.sources.train.train]
+total_steps = 200
+[encoder.pretrain.collect.sources.train.eval]
+every = 0
+episodes = 1
+[agent]
+type = "sac"
+hidden = [16, 16]
+batch_size = 32
+learning_starts = 100
+[train]
+total_steps = 300
+warmup_steps = 100
+[eval]
+every = 0
+episodes = 1
+"#
+    )
+}
+
+#[test]
+fn stages_are_built_once_and_reused_by_other_seeds_and_encoders() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("deer.toml"), spec("gru_seq2seq", 1)).unwrap();
+    std::fs::write(dir.path().join("deer2.toml"), spec("gru_seq2seq", 2)).unwrap();
+    std::fs::write(dir.path().join("dolps.toml"), spec("predicted_state", 1)).unwrap();
+
+    // Before any run, check says what a run would build first.
+    let out = deer(&["check", "deer.toml"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("not built yet"), "{}", stdout(&out));
+
+    let out = deer(&["run", "deer.toml"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let log = stderr(&out);
+    for stage in [
+        "expert: building",
+        "dataset: building",
+        "pretrained seq2seq: building",
+    ] {
+        assert!(log.contains(stage), "{stage} missing from:\n{log}");
+    }
+    assert!(
+        stdout(&out).contains("final eval return"),
+        "{}",
+        stdout(&out)
+    );
+    let artifacts = dir.path().join(".deer/artifacts");
+    let mut kinds: Vec<String> = std::fs::read_dir(&artifacts)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kinds.sort();
+    assert_eq!(kinds.len(), 3, "{kinds:?}");
+    assert!(kinds[0].starts_with("dataset-") && kinds[1].starts_with("expert-"));
+    assert!(kinds[2].starts_with("seq2seq-"));
+    let seq2seq = artifacts.join(&kinds[2]);
+    for file in [
+        "model.safetensors",
+        "model.toml",
+        "metrics.csv",
+        "summary.json",
+        "artifact.toml",
+    ] {
+        assert!(seq2seq.join(file).is_file(), "{file} missing");
+    }
+    let metrics = std::fs::read_to_string(seq2seq.join("metrics.csv")).unwrap();
+    assert!(metrics.contains("pretrain/val_mse_d3"), "{metrics}");
+
+    // Another seed and the DOLPS encoder reuse every stage.
+    for spec in ["deer2.toml", "dolps.toml"] {
+        let out = deer(&["run", spec], dir.path());
+        assert!(out.status.success(), "{spec}: {}", stderr(&out));
+        let log = stderr(&out);
+        assert!(
+            log.contains("pretrained seq2seq: reusing"),
+            "{spec}:\n{log}"
+        );
+        assert!(!log.contains("building"), "{spec}:\n{log}");
+    }
+    assert!(
+        dir.path()
+            .join("runs/pendulum__sac-gru_seq2seq__const2__s2")
+            .is_dir()
+    );
+    assert!(
+        dir.path()
+            .join("runs/pendulum__sac-predicted_state__const2__s1")
+            .is_dir()
+    );
+    let out = deer(&["check", "deer.toml"], dir.path());
+    assert!(
+        stdout(&out).contains("encoder: gru_seq2seq (dim 8)"),
+        "{}",
+        stdout(&out)
+    );
+}
+
+#[test]
+fn a_pretraining_spec_with_both_or_no_data_sources_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("p.toml"), "max_delay = 2\n").unwrap();
+    let out = deer(&["pretrain", "p.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("either `dataset`"),
+        "{}",
+        stderr(&out)
+    );
+    let text = "dataset = \"d.safetensors\"\n[collect.env]\ntype = \"pendulum\"\n[[collect.sources]]\npolicy = \"random\"\nepisodes = 1\n";
+    std::fs::write(dir.path().join("p.toml"), text).unwrap();
+    let out = deer(&["pretrain", "p.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}
+
+#[test]
+fn pretrain_writes_per_delay_errors_and_a_checkpoint_from_a_collected_file() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("data.toml"),
+        "[env]\ntype = \"pendulum\"\n[[sources]]\npolicy = \"random\"\nepisodes = 4\n",
+    )
+    .unwrap();
+    let out = deer(&["collect", "data.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    std::fs::write(
+        dir.path().join("p.toml"),
+        "dataset = \"datasets/data.safetensors\"\nmax_delay = 3\n[model]\nhidden = 8\n\
+         embedding = 4\n[train]\nepochs = 2\nbatches_per_epoch = 3\nbatch_size = 16\n",
+    )
+    .unwrap();
+    let out = deer(&["pretrain", "p.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(
+        text.contains("pretrained seq2seq: pretrained/data__k8__d3__s0"),
+        "{text}"
+    );
+    assert!(text.contains("validation MSE by delay: d=1 "), "{text}");
+    let folder = dir.path().join("pretrained/data__k8__d3__s0");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(folder.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["epochs"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        summary["epochs"][0]["val_mse_by_delay"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    assert!(folder.join("model.safetensors").is_file());
+    // The checkpoint drives a DEER run through `checkpoint = ...`.
+    std::fs::write(
+        dir.path().join("run.toml"),
+        "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 3\n[encoder]\n\
+         type = \"gru_seq2seq\"\ncheckpoint = \"pretrained/data__k8__d3__s0\"\n[agent]\n\
+         type = \"random\"\n[train]\ntotal_steps = 50\n[eval]\nevery = 0\nepisodes = 1\n",
+    )
+    .unwrap();
+    let out = deer(&["run", "run.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    // A delay beyond what it was pretrained for is refused.
+    let longer = std::fs::read_to_string(dir.path().join("run.toml"))
+        .unwrap()
+        .replace("delay = 3", "delay = 5");
+    std::fs::write(dir.path().join("run.toml"), longer).unwrap();
+    let out = deer(&["run", "run.toml", "--quiet"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("pretrained for delays up to 3"),
+        "{}",
+        stderr(&out)
+    );
+}
