@@ -92,7 +92,8 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
         threads: Option<u64>,
     },
-    /// Validate a run spec: parse it and build every component, without running.
+    /// Validate a spec: a run spec (parse it and build every component, without running),
+    /// a dataset spec or a pretraining spec (parse and check it).
     Check {
         /// The run spec (TOML).
         spec: PathBuf,
@@ -527,8 +528,52 @@ fn write_line(out: &mut impl Write, line: &str) -> crate::Result<bool> {
     }
 }
 
+/// What kind of spec a file holds, by its top-level keys: a dataset spec has `sources`, a
+/// pretraining spec `dataset` or `collect`; anything else is read as a run spec.
+fn spec_kind(path: &Path) -> crate::Result<&'static str> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::spec(format!("cannot read the spec {}: {e}", path.display())))?;
+    let root: toml::Table = toml::from_str(&text).unwrap_or_default();
+    Ok(if root.contains_key("sources") {
+        "dataset"
+    } else if root.contains_key("dataset") || root.contains_key("collect") {
+        "pretrain"
+    } else {
+        "run"
+    })
+}
+
 fn check(path: &Path) -> crate::Result<()> {
     let origin = path.display().to_string();
+    match spec_kind(path)? {
+        "dataset" => {
+            let spec = crate::DatasetSpec::from_file(path)?;
+            let sources: Vec<String> = spec.sources.iter().map(|s| s.describe()).collect();
+            return print_lines([
+                format!("ok: {origin}"),
+                format!(
+                    "  dataset spec: env {}, {}",
+                    spec.env.label(),
+                    sources.join(", ")
+                ),
+            ]);
+        }
+        "pretrain" => {
+            let spec = crate::encoders::gru_seq2seq::pretrain::PretrainSpec::from_file(path)?;
+            return print_lines([
+                format!("ok: {origin}"),
+                format!(
+                    "  pretraining spec: K1 {}, K2 {}, delays 1..{}, output folder name {}",
+                    spec.model.hidden,
+                    spec.model.embedding,
+                    spec.max_delay,
+                    spec.name()
+                ),
+                format!("resolved spec:\n{}", spec.to_toml()?),
+            ]);
+        }
+        _ => {}
+    }
     let spec = RunSpec::from_file(path)?;
     let missing = spec
         .encoder

@@ -36,8 +36,19 @@ fn list_prints_every_builtin_plugin_by_kind() {
 #[test]
 fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    for entry in std::fs::read_dir(root.join("configs")).unwrap() {
-        let path = entry.unwrap().path();
+    let mut configs = Vec::new();
+    for folder in [
+        "configs",
+        "configs/datasets",
+        "configs/pretrain",
+        "configs/experiments",
+    ] {
+        if let Ok(entries) = std::fs::read_dir(root.join(folder)) {
+            configs.extend(entries.map(|e| e.unwrap().path()));
+        }
+    }
+    assert!(configs.len() > 20, "{configs:?}");
+    for path in configs {
         if path.extension().is_some_and(|e| e == "toml") && !path.ends_with("delay-example.toml") {
             // Built without MuJoCo or Python, the configs that use them cannot build.
             let text = std::fs::read_to_string(&path).unwrap();
