@@ -117,6 +117,12 @@ enum Command {
         #[command(subcommand)]
         command: EnvCommand,
     },
+    /// Minari datasets: import one as a trajectory file, export a trajectory file as one
+    /// (Minari's folder: `$MINARI_DATASETS_PATH` or `~/.minari/datasets`).
+    Minari {
+        #[command(subcommand)]
+        command: MinariCommand,
+    },
     /// Benchmarks, each run side by side with its reference.
     Bench {
         #[command(subcommand)]
@@ -137,6 +143,25 @@ enum EnvCommand {
         /// Seed of the actions and of gymnasium's resets.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum MinariCommand {
+    /// A local Minari dataset (Box spaces) as a deer trajectory file.
+    Import {
+        /// The Minari dataset id, e.g. `deer/pendulum-random-v0`.
+        id: String,
+        /// Where to write it (default `datasets/<id with / as ->.safetensors`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// A deer trajectory file (`deer collect`) as a new local Minari dataset.
+    Export {
+        /// The trajectory file.
+        file: PathBuf,
+        /// The new Minari dataset id, `(namespace/)name-v(version)`.
+        id: String,
     },
 }
 
@@ -229,6 +254,17 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
         Command::Env {
             command: EnvCommand::Verify { name, steps, seed },
         } => env_tools::verify(&name, steps, seed),
+        Command::Minari {
+            command: MinariCommand::Import { id, out },
+        } => {
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from("datasets").join(format!("{}.safetensors", id.replace('/', "-")))
+            });
+            crate::minari_tools::import(&id, &out).map(|()| ExitCode::SUCCESS)
+        }
+        Command::Minari {
+            command: MinariCommand::Export { file, id },
+        } => crate::minari_tools::export(&file, &id).map(|()| ExitCode::SUCCESS),
         Command::Bench {
             command:
                 BenchCommand::Env {

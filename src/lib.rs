@@ -10,6 +10,7 @@ mod bench_sac;
 pub mod cli;
 mod env_tools;
 mod logger;
+mod minari_tools;
 mod torch_reference;
 
 pub use deer_algos as algos;

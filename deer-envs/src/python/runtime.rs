@@ -119,7 +119,23 @@ pub fn toml_table_to_py<'py>(py: Python<'py>, table: &toml::Table) -> PyResult<B
 
 /// Loads deer's helper functions (`helpers.py`) as a module.
 pub fn helpers(py: Python<'_>) -> PyResult<Bound<'_, PyModule>> {
-    let code = std::ffi::CString::new(include_str!("helpers.py"))
+    embedded_module(
+        py,
+        include_str!("helpers.py"),
+        c"deer/helpers.py",
+        c"deer_helpers",
+    )
+}
+
+/// Python source embedded in deer (`code`) as the module `name`, reported as `file` in
+/// tracebacks.
+pub fn embedded_module<'py>(
+    py: Python<'py>,
+    code: &str,
+    file: &std::ffi::CStr,
+    name: &std::ffi::CStr,
+) -> PyResult<Bound<'py, PyModule>> {
+    let code = std::ffi::CString::new(code)
         .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
-    PyModule::from_code(py, &code, c"deer/helpers.py", c"deer_helpers")
+    PyModule::from_code(py, &code, file, name)
 }
