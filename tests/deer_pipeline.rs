@@ -219,3 +219,86 @@ fn pretrain_writes_per_delay_errors_and_a_checkpoint_from_a_collected_file() {
         stderr(&out)
     );
 }
+
+/// An online-DEER run on Pendulum under random drops, refit every 100 steps.
+const ONLINE: &str = r#"seed = 3
+[env]
+type = "pendulum"
+[delay]
+type = "random_dropping"
+d_i = 1
+d_m = 2
+mu = 0.4
+[encoder]
+type = "online_seq2seq"
+refit_every = 100
+[encoder.model]
+hidden = 8
+embedding = 4
+[encoder.train]
+epochs = 1
+batches_per_epoch = 3
+batch_size = 16
+[agent]
+type = "sac"
+hidden = [16, 16]
+batch_size = 32
+learning_starts = 100
+[train]
+total_steps = 400
+warmup_steps = 100
+checkpoint_every = 200
+[eval]
+every = 0
+episodes = 1
+"#;
+
+/// The metric rows of a run folder, less the wall-clock ones.
+fn metric_rows(run: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(run.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.contains(",time/"))
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn online_deer_refits_on_its_own_interaction_and_resumes_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("online.toml"), ONLINE).unwrap();
+    let out = deer(
+        &["run", "online.toml", "--quiet", "--runs-dir", "whole"],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let run = "pendulum__sac-online_seq2seq__rd1-2-0.4__s3";
+    let whole = metric_rows(&dir.path().join("whole").join(run));
+    let refits: Vec<&String> = whole
+        .iter()
+        .filter(|l| l.contains("encoder/refit_val_mse"))
+        .collect();
+    // No episode has ended by step 100, so the first refit with data is at step 200.
+    assert_eq!(refits.len(), 3, "{refits:?}");
+    assert!(refits[0].starts_with("200,"), "{refits:?}");
+    assert!(refits.iter().all(|l| !l.ends_with("NaN")), "{refits:?}");
+
+    // Stopped at the episode end after step 200 and resumed: the same numbers.
+    let out = deer(
+        &[
+            "run",
+            "online.toml",
+            "--quiet",
+            "--runs-dir",
+            "split",
+            "--stop-after",
+            "200",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(75), "{}", stderr(&out));
+    let folder = dir.path().join("split").join(run);
+    let out = deer(&["resume", folder.to_str().unwrap(), "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(metric_rows(&folder), whole);
+}

@@ -32,7 +32,13 @@ fn every_builtin_plugin_is_registered() {
         (PluginKind::Delay, vec!["constant", "random_dropping"]),
         (
             PluginKind::Encoder,
-            vec!["augmented", "gru_seq2seq", "identity", "predicted_state"],
+            vec![
+                "augmented",
+                "gru_seq2seq",
+                "identity",
+                "online_seq2seq",
+                "predicted_state",
+            ],
         ),
         (PluginKind::Agent, vec!["random", "sac"]),
     ];

@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use crate::agent::{Metrics, Transition};
 use crate::error::Result;
 use crate::info_state::InfoState;
 use crate::space::BoxSpace;
@@ -18,6 +19,14 @@ pub trait Encoder: Send {
 
     /// Encodes one information state.
     fn encode(&mut self, info: &InfoState) -> Result<Vec<f32>>;
+
+    /// Sees one training transition (the warm-up's included; never an evaluation's), after
+    /// the agent has: an encoder that learns from the agent's own interaction (online-DEER)
+    /// collects its data here. Returns metrics to log at this step. The default ignores it.
+    fn observe(&mut self, transition: &Transition<'_>) -> Result<Metrics> {
+        let _ = transition;
+        Ok(Metrics::new())
+    }
 
     /// Writes what a resumed run needs of this encoder (e.g. weights that change during
     /// training) into the folder `dir`, which exists. The default writes nothing: right for
@@ -45,6 +54,9 @@ pub struct EncoderContext {
     pub action_space: BoxSpace,
     /// The most actions an information state can hold (`d_I + d_M`).
     pub max_delay: usize,
+    /// The encoder's own seed, from the run's seed tree (0 unless set with
+    /// [`EncoderContext::with_seed`]).
+    pub seed: u64,
 }
 
 impl EncoderContext {
@@ -54,6 +66,13 @@ impl EncoderContext {
             observation_space,
             action_space,
             max_delay,
+            seed: 0,
         }
+    }
+
+    /// The same context with the encoder's seed `seed`.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
     }
 }

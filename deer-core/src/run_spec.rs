@@ -272,11 +272,14 @@ impl RunSpec {
     pub fn build(&self) -> Result<RunComponents> {
         let env = self.build_delayed_env(derive_seed(self.seed, "train_delay"))?;
         let eval_env = self.build_delayed_env(derive_seed(self.seed, "eval_delay"))?;
-        let encoder = self.encoder.build(&EncoderContext::new(
-            env.observation_space().clone(),
-            env.action_space().clone(),
-            env.max_delay(),
-        ))?;
+        let encoder = self.encoder.build(
+            &EncoderContext::new(
+                env.observation_space().clone(),
+                env.action_space().clone(),
+                env.max_delay(),
+            )
+            .with_seed(derive_seed(self.seed, "encoder")),
+        )?;
         let agent = self.agent.build(&AgentContext::new(
             encoder.dim(),
             env.action_space().clone(),

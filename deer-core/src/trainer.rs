@@ -423,7 +423,7 @@ fn run_loop(
         };
         let out = env.step(&action)?;
         let next_obs = encode(encoder.as_mut(), &out.info)?;
-        agent.observe(&Transition {
+        let transition = Transition {
             obs: &obs,
             info: &info,
             action: &action,
@@ -432,7 +432,11 @@ fn run_loop(
             next_info: &out.info,
             terminated: out.terminated,
             truncated: out.truncated,
-        })?;
+        };
+        agent.observe(&transition)?;
+        for (key, value) in encoder.observe(&transition)? {
+            metrics.log(step, &key, value)?;
+        }
         delayed_return += out.reward;
         if !warming_up {
             for _ in 0..settings.updates_per_step {

@@ -3,9 +3,11 @@
 pub mod bench;
 pub mod encoder;
 pub mod model;
+pub mod online;
 pub mod pretrain;
 
 pub use encoder::{
     GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
 };
 pub use model::{Attention, EmbeddingActivation, Seq2Seq, Seq2SeqConfig, Seq2SeqInput};
+pub use online::OnlineSeq2SeqSpec;

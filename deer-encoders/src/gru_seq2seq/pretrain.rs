@@ -342,7 +342,7 @@ impl PretrainSpec {
         RunDir::write_atomic(&dir.join("spec.toml"), self.to_toml()?.as_bytes())?;
         let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
         let mut trainer = Trainer::new(self, &dataset);
-        let summary = trainer.run(&mut metrics, progress)?;
+        let summary = trainer.run(Some(&mut metrics), progress)?;
         metrics.flush()?;
         let json = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
         RunDir::write_atomic(&dir.join("summary.json"), &json)?;
@@ -365,7 +365,7 @@ impl PretrainSpec {
 
 /// The training loop's state.
 struct Trainer<'a> {
-    spec: &'a PretrainSpec,
+    settings: &'a PretrainSettings,
     dataset: &'a InfoStateDataset,
     model: Seq2Seq,
     best: Seq2Seq,
@@ -374,24 +374,34 @@ struct Trainer<'a> {
 }
 
 impl<'a> Trainer<'a> {
+    /// A trainer of a fresh network initialised from `spec.seed`.
     fn new(spec: &'a PretrainSpec, dataset: &'a InfoStateDataset) -> Self {
-        let seed = |name| deer_core::rng::derive_seed(spec.seed, name);
-        let device = train_device();
         let data = dataset.trajectories();
         let model = spec.model.init(
             data.obs_dim(),
             data.action_dim(),
-            &mut ChaCha8Rng::seed_from_u64(seed("init")),
-            &device,
+            &mut ChaCha8Rng::seed_from_u64(deer_core::rng::derive_seed(spec.seed, "init")),
+            &train_device(),
         );
+        Self::from_model(&spec.train, dataset, model, spec.seed)
+    }
+
+    /// A trainer continuing `model` (on the training device), its draws seeded by `seed`.
+    fn from_model(
+        settings: &'a PretrainSettings,
+        dataset: &'a InfoStateDataset,
+        model: Seq2Seq,
+        seed: u64,
+    ) -> Self {
+        let seed = |name| deer_core::rng::derive_seed(seed, name);
         let mut validation = dataset.validation().to_vec();
-        let cap = spec.train.validation_pairs;
+        let cap = settings.validation_pairs;
         if cap > 0 && validation.len() > cap {
             validation.shuffle(&mut ChaCha8Rng::seed_from_u64(seed("validation")));
             validation.truncate(cap);
         }
         Self {
-            spec,
+            settings,
             dataset,
             best: model.clone(),
             model,
@@ -400,8 +410,12 @@ impl<'a> Trainer<'a> {
         }
     }
 
-    fn run(&mut self, metrics: &mut MetricsWriter, progress: bool) -> Result<PretrainSummary> {
-        let t = &self.spec.train;
+    fn run(
+        &mut self,
+        mut metrics: Option<&mut MetricsWriter>,
+        progress: bool,
+    ) -> Result<PretrainSummary> {
+        let t = self.settings;
         let train_pairs = self.dataset.train().len();
         let full_pass = train_pairs.div_ceil(t.batch_size);
         let batches = if t.batches_per_epoch == 0 {
@@ -450,7 +464,9 @@ impl<'a> Trainer<'a> {
                 val_mse,
                 val_mse_by_delay: by_delay,
             };
-            log_epoch(metrics, &result)?;
+            if let Some(metrics) = metrics.as_deref_mut() {
+                log_epoch(metrics, &result)?;
+            }
             let improved = val_mse < best_mse;
             bar.println(&format!(
                 "epoch {epoch}/{}: train MSE {:.5}, validation MSE {val_mse:.5}{}",
@@ -486,7 +502,7 @@ impl<'a> Trainer<'a> {
     /// `[B, L]` draws: 1 (feed the true previous state) with the teacher-forcing probability.
     fn teacher_forcing(&mut self, input: &Seq2SeqInput) -> Tensor<2> {
         let (n, l) = (input.delays.len(), input.steps());
-        let p = self.spec.train.true_state_probability;
+        let p = self.settings.true_state_probability;
         let draws: Vec<f32> = (0..n * l)
             .map(|_| if self.rng.random_bool(p) { 1.0 } else { 0.0 })
             .collect();
@@ -505,7 +521,7 @@ impl<'a> Trainer<'a> {
         let model = self.model.valid();
         let d = self.dataset.max_delay();
         let (mut sum, mut count) = (vec![0.0f64; d], vec![0usize; d]);
-        for chunk in pairs.chunks(self.spec.train.batch_size.max(1)) {
+        for chunk in pairs.chunks(self.settings.batch_size.max(1)) {
             let input = Seq2SeqInput::new(&self.dataset.batch(chunk), &device);
             let none = Tensor::zeros([chunk.len(), input.steps()], &device);
             let encoded = model.encode(&input);
@@ -527,6 +543,20 @@ impl<'a> Trainer<'a> {
             .collect();
         Ok((overall, by_delay))
     }
+}
+
+/// Trains `model` (on the training device) further on `dataset` with `settings`, draws
+/// seeded by `seed`, without output; returns the epoch with the lowest validation MSE's
+/// network and the summary.
+pub fn fit(
+    model: Seq2Seq,
+    dataset: &InfoStateDataset,
+    settings: &PretrainSettings,
+    seed: u64,
+) -> Result<(Seq2Seq, PretrainSummary)> {
+    let mut trainer = Trainer::from_model(settings, dataset, model, seed);
+    let summary = trainer.run(None, false)?;
+    Ok((trainer.best, summary))
 }
 
 /// One Adam step of `model` on the batch `input` with the teacher-forcing draws `feed`;

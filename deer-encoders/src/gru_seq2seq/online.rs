@@ -1,0 +1,292 @@
+//! `online_seq2seq`: online-DEER, the paper's ablation without offline data. The same
+//! seq2seq and representation as `gru_seq2seq`, randomly initialised, and refit every
+//! `refit_every` training steps on the agent's own interaction.
+//!
+//! The data is what the agent sees: the states that arrive (late) and the actions it took
+//! (the initial fill's included). At each episode end the episode's received states are cut
+//! into runs of consecutive time steps (a dropped state is never received, so random drops
+//! leave gaps), each run becoming an undelayed trajectory for the info-state pairs. A refit
+//! continues training the current network on every run so far. Evaluation episodes are not
+//! data.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use burn::module::Module;
+use deer_core::agent::{Metrics, Transition};
+use deer_core::trajectories::Episode;
+use deer_core::{Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result, Trajectories};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::encoder::{Output, Seq2SeqEncoder};
+use super::model::{Seq2Seq, Seq2SeqConfig};
+use super::pretrain::{PretrainSettings, fit};
+use crate::info_state_dataset::InfoStateDataset;
+use crate::nn::store;
+use crate::nn::tensor::train_device;
+
+/// online-DEER's encoder.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OnlineSeq2SeqSpec {
+    /// Refit after every this many training steps (the paper: 300 000; default 300 000).
+    #[serde(default = "default_refit_every")]
+    pub refit_every: u64,
+    /// The longest info state to train on (default: the delay model's largest delay).
+    #[serde(default)]
+    pub max_delay: Option<usize>,
+    /// The fraction of runs held out for validation at each refit (default 0.1).
+    #[serde(default = "default_validation_fraction")]
+    pub validation_fraction: f64,
+    /// The network.
+    #[serde(default)]
+    pub model: Seq2SeqConfig,
+    /// Each refit's optimisation (`deer pretrain`'s settings; a refit continues from the
+    /// current weights with a fresh Adam).
+    #[serde(default)]
+    pub train: PretrainSettings,
+}
+
+fn default_refit_every() -> u64 {
+    300_000
+}
+
+fn default_validation_fraction() -> f64 {
+    0.1
+}
+
+#[typetag::serde(name = "online_seq2seq")]
+impl EncoderSpec for OnlineSeq2SeqSpec {
+    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+        self.model.validate()?;
+        if self.refit_every == 0 {
+            return Err(Error::spec(
+                "online_seq2seq: refit_every must be at least 1",
+            ));
+        }
+        let max_delay = self.max_delay.unwrap_or(ctx.max_delay).max(1);
+        let (s, a) = (ctx.observation_space.dim(), ctx.action_space.dim());
+        let model = self.model.init(
+            s,
+            a,
+            &mut ChaCha8Rng::seed_from_u64(ctx.seed),
+            &train_device(),
+        );
+        Ok(Box::new(OnlineSeq2SeqEncoder {
+            frozen: Seq2SeqEncoder::new(model.valid(), Output::Representation, s, a),
+            model,
+            spec: self.clone(),
+            max_delay,
+            seed: ctx.seed,
+            data: Trajectories::new(s, a),
+            episode: EpisodeLog::default(),
+            state: OnlineState::default(),
+        }))
+    }
+}
+
+deer_core::register_plugin!(
+    Encoder,
+    "online_seq2seq",
+    "online-DEER: the GRU seq2seq trained from scratch on the agent's own interaction, refit every `refit_every` steps"
+);
+
+/// What one episode showed the agent so far, by env time.
+#[derive(Default)]
+struct EpisodeLog {
+    states: BTreeMap<u64, Vec<f32>>,
+    actions: BTreeMap<u64, Vec<f32>>,
+}
+
+impl EpisodeLog {
+    fn record(&mut self, info: &InfoState) {
+        self.states
+            .entry(info.state_time)
+            .or_insert_with(|| info.state.clone());
+        let first = info.first_action_time();
+        for (k, action) in info.actions().enumerate() {
+            self.actions
+                .entry(first + k as u64)
+                .or_insert_with(|| action.to_vec());
+        }
+    }
+
+    /// The runs of consecutive received states (with the actions between them), each of at
+    /// least one step, as undelayed episodes appended to `data`.
+    fn flush_into(&mut self, data: &mut Trajectories) -> Result<()> {
+        let states = std::mem::take(&mut self.states);
+        let actions = std::mem::take(&mut self.actions);
+        let mut run: Vec<(u64, &Vec<f32>)> = Vec::new();
+        let push = |run: &[(u64, &Vec<f32>)], data: &mut Trajectories| -> Result<()> {
+            if run.len() < 2 {
+                return Ok(());
+            }
+            let t = run.len() - 1;
+            let observations: Vec<f32> = run.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+            let acts: Vec<f32> = run[..t]
+                .iter()
+                .flat_map(|(time, _)| actions[time].iter().copied())
+                .collect();
+            let mut truncated = vec![false; t];
+            truncated[t - 1] = true;
+            data.push(Episode {
+                observations: &observations,
+                actions: &acts,
+                rewards: &vec![0.0; t],
+                terminated: &vec![false; t],
+                truncated: &truncated,
+            })
+        };
+        for (&time, state) in &states {
+            let continues = run
+                .last()
+                .is_some_and(|&(last, _)| last + 1 == time && actions.contains_key(&last));
+            if !continues {
+                push(&run, data)?;
+                run.clear();
+            }
+            run.push((time, state));
+        }
+        push(&run, data)
+    }
+}
+
+/// The counters a checkpoint keeps.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct OnlineState {
+    steps: u64,
+    refits: u64,
+}
+
+/// The encoder built by [`OnlineSeq2SeqSpec`].
+pub struct OnlineSeq2SeqEncoder {
+    /// The network being refit (training device).
+    model: Seq2Seq,
+    /// Its frozen copy that encodes.
+    frozen: Seq2SeqEncoder,
+    spec: OnlineSeq2SeqSpec,
+    max_delay: usize,
+    seed: u64,
+    data: Trajectories,
+    episode: EpisodeLog,
+    state: OnlineState,
+}
+
+const STATE_FILE: &str = "online_state.json";
+const DATA_FILE: &str = "online_data.safetensors";
+const MODEL_FILE: &str = "online_model.safetensors";
+
+impl OnlineSeq2SeqEncoder {
+    fn refit(&mut self) -> Result<Metrics> {
+        let seed = deer_core::rng::derive_seed(self.seed, &format!("refit{}", self.state.refits));
+        let dataset = InfoStateDataset::new(
+            self.data.clone(),
+            self.max_delay,
+            self.spec.validation_fraction,
+            seed,
+        )?;
+        self.state.refits += 1;
+        if dataset.train().is_empty() {
+            return Ok(Metrics::new());
+        }
+        let (best, summary) = fit(self.model.clone(), &dataset, &self.spec.train, seed)?;
+        self.set_model(best);
+        let best_mse = summary
+            .epochs
+            .iter()
+            .find(|e| e.epoch == summary.best_epoch)
+            .map_or(f64::NAN, |e| e.val_mse);
+        Ok(vec![
+            ("encoder/refit_val_mse".to_string(), best_mse),
+            (
+                "encoder/refit_pairs".to_string(),
+                summary.train_pairs as f64,
+            ),
+        ])
+    }
+
+    fn set_model(&mut self, model: Seq2Seq) {
+        let (s, a) = (self.data.obs_dim(), self.data.action_dim());
+        self.frozen = Seq2SeqEncoder::new(model.valid(), Output::Representation, s, a);
+        self.model = model;
+    }
+}
+
+impl Encoder for OnlineSeq2SeqEncoder {
+    fn dim(&self) -> usize {
+        self.frozen.dim()
+    }
+
+    fn encode(&mut self, info: &InfoState) -> Result<Vec<f32>> {
+        self.frozen.encode(info)
+    }
+
+    fn observe(&mut self, transition: &Transition<'_>) -> Result<Metrics> {
+        self.episode.record(transition.info);
+        self.episode.record(transition.next_info);
+        if transition.terminated || transition.truncated {
+            self.episode.flush_into(&mut self.data)?;
+        }
+        self.state.steps += 1;
+        if self.state.steps % self.spec.refit_every == 0 {
+            return self.refit();
+        }
+        Ok(Metrics::new())
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        let json = serde_json::to_vec(&self.state).map_err(|e| Error::Other(e.to_string()))?;
+        std::fs::write(dir.join(STATE_FILE), json).map_err(|e| Error::io(dir, e))?;
+        self.data.save(&dir.join(DATA_FILE))?;
+        store::save(&self.model, &dir.join(MODEL_FILE))
+    }
+
+    fn load(&mut self, dir: &Path) -> Result<()> {
+        let path = dir.join(STATE_FILE);
+        let text = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+        self.state = serde_json::from_slice(&text)
+            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
+        self.data = Trajectories::load(&dir.join(DATA_FILE))?;
+        let mut model = self.model.clone();
+        store::load(&mut model, &dir.join(MODEL_FILE))?;
+        self.set_model(model);
+        self.episode = EpisodeLog::default();
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    fn info(state_time: u64, time: u64) -> InfoState {
+        InfoState {
+            state: vec![state_time as f32],
+            actions: (state_time..time).map(|t| -(t as f32)).collect(),
+            action_dim: 1,
+            time,
+            state_time,
+        }
+    }
+
+    #[test]
+    fn received_states_become_runs_of_consecutive_steps() {
+        let mut log = EpisodeLog::default();
+        // States 0, 1, 2 arrive, 3 is dropped, 4 and 5 arrive.
+        for (j, t) in [(0, 2), (1, 3), (2, 4), (2, 5), (4, 6), (5, 7)] {
+            log.record(&info(j, t));
+        }
+        let mut data = Trajectories::new(1, 1);
+        log.flush_into(&mut data).unwrap();
+        assert_eq!(data.episode_lengths(), &[2, 1]);
+        let first = data.episode(0).unwrap();
+        assert_eq!(first.observations, &[0.0, 1.0, 2.0]);
+        assert_eq!(first.actions, &[0.0, -1.0]);
+        assert_eq!(data.episode(1).unwrap().observations, &[4.0, 5.0]);
+        assert!(log.states.is_empty() && log.actions.is_empty());
+    }
+}
