@@ -1,7 +1,7 @@
 //! Named arrays in safetensors files with string metadata: the on-disk form of deer's
 //! datasets and buffers (readable from Python with the `safetensors` package).
 //!
-//! [`write`] takes [`Column`]s and writes atomically; [`TensorFile::read`] checks a file's
+//! [`write()`] takes [`Column`]s and writes atomically; [`TensorFile::read`] checks a file's
 //! `format` metadata, and its columns' dtypes and shapes, with errors that name the file.
 
 use std::collections::{BTreeMap, HashMap};

@@ -52,6 +52,20 @@ impl Seq2SeqBatch {
     pub fn is_empty(&self) -> bool {
         self.delays.is_empty()
     }
+
+    /// The pairs `rows` of this batch (a range within `0..len()`) as a batch of their own.
+    pub fn rows(&self, rows: std::ops::Range<usize>) -> Seq2SeqBatch {
+        let (s, a, d) = (self.state_dim, self.action_dim, self.max_delay);
+        Seq2SeqBatch {
+            states: self.states[rows.start * s..rows.end * s].to_vec(),
+            actions: self.actions[rows.start * d * a..rows.end * d * a].to_vec(),
+            targets: self.targets[rows.start * d * s..rows.end * d * s].to_vec(),
+            delays: self.delays[rows].to_vec(),
+            max_delay: d,
+            state_dim: s,
+            action_dim: a,
+        }
+    }
 }
 
 /// The pairs of a set of trajectories, split into training and validation by episode.

@@ -2,14 +2,12 @@
 
 use std::time::Instant;
 
-use burn::prelude::*;
-use burn::tensor::TensorData;
 use deer_core::{Error, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::model::{Seq2SeqConfig, Seq2SeqInput};
-use super::pretrain::train_step;
+use super::model::Seq2SeqConfig;
+use super::pretrain::{SplitBatch, train_step};
 use crate::info_state_dataset::Seq2SeqBatch;
 use crate::nn::AdamSettings;
 use crate::nn::tensor::train_device;
@@ -68,7 +66,8 @@ fn random_batch(shapes: PretrainShapes, rng: &mut ChaCha8Rng) -> Seq2SeqBatch {
 }
 
 /// Median microseconds per training step (forward, backward, Adam; teacher forcing with
-/// probability 0.5) on a rayon pool of `threads` threads, after 5 warm-up steps.
+/// probability 0.5; the batch's halves as parallel tasks, as pretraining runs them) on a
+/// rayon pool of `threads` threads, after 5 warm-up steps.
 pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize) -> Result<f64> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -84,14 +83,10 @@ pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize)
         };
         let mut model = config.init(shapes.state, shapes.action, &mut rng, &device);
         let mut optim = AdamSettings::default().config().init();
-        let input = Seq2SeqInput::new(&random_batch(shapes, &mut rng), &device);
+        let batch = random_batch(shapes, &mut rng);
         let mut step = |rng: &mut ChaCha8Rng| -> Result<()> {
-            let (n, l) = (shapes.batch, input.steps());
-            let draws: Vec<f32> = (0..n * l)
-                .map(|_| f32::from(u8::from(rng.random_bool(0.5))))
-                .collect();
-            let feed = Tensor::from_data(TensorData::new(draws, [n, l]), &device);
-            train_step(&mut model, &mut optim, 1e-3, &input, &feed).map(|_| ())
+            let split = SplitBatch::new(&batch, &device, 0.5, rng);
+            train_step(&mut model, &mut optim, 1e-3, &split).map(|_| ())
         };
         for _ in 0..5 {
             step(&mut rng)?;

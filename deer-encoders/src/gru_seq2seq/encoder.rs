@@ -270,7 +270,7 @@ impl Encoder for Seq2SeqEncoder {
     fn encode(&mut self, info: &InfoState) -> Result<Vec<f32>> {
         if info.state.len() != self.state_dim
             || info.action_dim != self.action_dim
-            || info.actions.len() % self.action_dim.max(1) != 0
+            || !info.actions.len().is_multiple_of(self.action_dim.max(1))
         {
             return Err(Error::Space(format!(
                 "the seq2seq encoder is for {}-d states and {}-d actions; it got a {}-d state \

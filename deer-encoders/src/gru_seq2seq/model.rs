@@ -197,6 +197,11 @@ impl Seq2SeqInput {
     pub fn steps(&self) -> usize {
         self.step_mask.dims()[1]
     }
+
+    /// The real steps of all rows, `Σ d`.
+    pub fn real_steps(&self) -> usize {
+        self.delays.iter().sum()
+    }
 }
 
 /// The encoder's states of a batch.
@@ -318,15 +323,20 @@ impl Seq2Seq {
     /// The mean squared error of `predictions` over the real steps (padding excluded), as a
     /// one-element tensor.
     pub fn loss(&self, predictions: Tensor<3>, input: &Seq2SeqInput) -> Tensor<1> {
-        let [n, l, s] = predictions.dims();
+        let s = predictions.dims()[2];
+        self.squared_error(predictions, input)
+            .div_scalar((input.real_steps().max(1) * s) as f32)
+    }
+
+    /// The sum of squared errors of `predictions` over the real steps, as a one-element
+    /// tensor (the loss of a batch split in parts is the parts' sums over the batch's count).
+    pub fn squared_error(&self, predictions: Tensor<3>, input: &Seq2SeqInput) -> Tensor<1> {
+        let [n, l, _] = predictions.dims();
         let squared = (predictions - input.targets.clone())
             .square()
             .sum_dim(2)
             .reshape([n, l]);
-        let real: usize = input.delays.iter().sum();
-        (squared * input.step_mask.clone())
-            .sum()
-            .div_scalar((real.max(1) * s) as f32)
+        (squared * input.step_mask.clone()).sum()
     }
 
     /// Each row's mean squared error over its own real steps (`0` for a row of delay 0).

@@ -230,7 +230,7 @@ impl Encoder for OnlineSeq2SeqEncoder {
             self.episode.flush_into(&mut self.data)?;
         }
         self.state.steps += 1;
-        if self.state.steps % self.spec.refit_every == 0 {
+        if self.state.steps.is_multiple_of(self.spec.refit_every) {
             return self.refit();
         }
         Ok(Metrics::new())

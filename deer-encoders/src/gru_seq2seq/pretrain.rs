@@ -20,7 +20,7 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use deer_core::metrics::MetricsWriter;
@@ -33,7 +33,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::model::{Seq2Seq, Seq2SeqConfig, Seq2SeqInput};
-use crate::info_state_dataset::{InfoStateDataset, Pair};
+use crate::info_state_dataset::{InfoStateDataset, Pair, Seq2SeqBatch};
 use crate::nn::AdamSettings;
 use crate::nn::store;
 use crate::nn::tensor::{plain_device, scalar, train_device};
@@ -438,9 +438,13 @@ impl<'a> Trainer<'a> {
                 }
                 let take = order.len().min(t.batch_size);
                 let pairs: Vec<Pair> = order.drain(order.len() - take..).collect();
-                let input = Seq2SeqInput::new(&self.dataset.batch(&pairs), &train_device());
-                let feed = self.teacher_forcing(&input);
-                let value = train_step(&mut self.model, &mut optim, t.lr, &input, &feed)?;
+                let batch = SplitBatch::new(
+                    &self.dataset.batch(&pairs),
+                    &train_device(),
+                    t.true_state_probability,
+                    &mut self.rng,
+                );
+                let value = train_step(&mut self.model, &mut optim, t.lr, &batch)?;
                 if !value.is_finite() {
                     return Err(Error::Other(format!(
                         "the pretraining loss became {value} at epoch {epoch}, batch {}; \
@@ -499,16 +503,6 @@ impl<'a> Trainer<'a> {
         })
     }
 
-    /// `[B, L]` draws: 1 (feed the true previous state) with the teacher-forcing probability.
-    fn teacher_forcing(&mut self, input: &Seq2SeqInput) -> Tensor<2> {
-        let (n, l) = (input.delays.len(), input.steps());
-        let p = self.settings.true_state_probability;
-        let draws: Vec<f32> = (0..n * l)
-            .map(|_| if self.rng.random_bool(p) { 1.0 } else { 0.0 })
-            .collect();
-        Tensor::from_data(TensorData::new(draws, [n, l]), &input.states.device())
-    }
-
     /// The validation MSE (the training pairs' when none are held out), overall and by
     /// delay, with the decoder fed its own predictions (as nothing true is known online).
     fn validate(&self) -> Result<(f64, Vec<f64>)> {
@@ -559,21 +553,87 @@ pub fn fit(
     Ok((trainer.best, summary))
 }
 
-/// One Adam step of `model` on the batch `input` with the teacher-forcing draws `feed`;
-/// returns the loss before the step.
+/// A training batch as two halves (the second empty for a single pair), each with its
+/// teacher-forcing draws: [`train_step`] runs the halves' forward and backward passes as
+/// parallel tasks. The split does not depend on the thread count, so neither do the
+/// numbers.
+pub struct SplitBatch {
+    halves: Vec<(Seq2SeqInput, Tensor<2>)>,
+    /// `Σ d · S` over the whole batch: the loss's denominator.
+    values: usize,
+}
+
+impl SplitBatch {
+    /// `batch` on `device`, its teacher-forcing draws (1 = feed the true previous state,
+    /// with probability `true_state_probability`) drawn from `rng`, first half first.
+    pub fn new<R: Rng + ?Sized>(
+        batch: &Seq2SeqBatch,
+        device: &Device,
+        true_state_probability: f64,
+        rng: &mut R,
+    ) -> Self {
+        let n = batch.len();
+        let cut = n.div_ceil(2);
+        let halves = [0..cut, cut..n]
+            .into_iter()
+            .filter(|rows| !rows.is_empty())
+            .map(|rows| {
+                let input = Seq2SeqInput::new(&batch.rows(rows), device);
+                let (rows, steps) = (input.delays.len(), input.steps());
+                let draws: Vec<f32> = (0..rows * steps)
+                    .map(|_| f32::from(u8::from(rng.random_bool(true_state_probability))))
+                    .collect();
+                let feed = Tensor::from_data(TensorData::new(draws, [rows, steps]), device);
+                (input, feed)
+            })
+            .collect();
+        Self {
+            halves,
+            values: batch.delays.iter().sum::<usize>() * batch.state_dim,
+        }
+    }
+}
+
+/// One half's share of the loss and its gradients, on a fork of the model (its own
+/// autodiff graph, so the halves' backward passes do not merge).
+fn half_gradients(
+    model: &Seq2Seq,
+    input: &Seq2SeqInput,
+    feed: &Tensor<2>,
+    values: usize,
+) -> Result<(GradientsParams, f64)> {
+    let model = model.clone().fork(&input.states.device());
+    let encoded = model.encode(input);
+    let predictions = model.decode(&encoded, input, feed);
+    let loss = model
+        .squared_error(predictions, input)
+        .div_scalar(values.max(1) as f32);
+    let value = f64::from(scalar(loss.clone())?);
+    Ok((GradientsParams::from_grads(loss.backward(), &model), value))
+}
+
+/// One Adam step of `model` on `batch`; returns the loss before the step.
 pub fn train_step(
     model: &mut Seq2Seq,
     optim: &mut ModuleOptimizer,
     lr: f64,
-    input: &Seq2SeqInput,
-    feed: &Tensor<2>,
+    batch: &SplitBatch,
 ) -> Result<f64> {
-    let encoded = model.encode(input);
-    let predictions = model.decode(&encoded, input, feed);
-    let loss = model.loss(predictions, input);
-    let value = f64::from(scalar(loss.clone())?);
-    let grads = GradientsParams::from_grads(loss.backward(), &*model);
-    *model = optim.step(lr, model.clone(), grads);
+    let run = |k: usize| -> Option<Result<(GradientsParams, f64)>> {
+        batch
+            .halves
+            .get(k)
+            .map(|(input, feed)| half_gradients(model, input, feed, batch.values))
+    };
+    let (first, second) = rayon::join(|| run(0), || run(1));
+    let mut accumulator = GradientsAccumulator::<Seq2Seq>::new();
+    let mut value = 0.0;
+    for half in [first, second].into_iter().flatten() {
+        let (grads, loss) = half?;
+        accumulator.accumulate(model, grads);
+        value += loss;
+    }
+    *model = optim.step(lr, model.clone(), accumulator.grads());
     Ok(value)
 }
 
@@ -585,4 +645,91 @@ fn log_epoch(metrics: &mut MetricsWriter, result: &EpochResult) -> Result<()> {
         metrics.log(step, &format!("pretrain/val_mse_d{}", k + 1), *mse)?;
     }
     metrics.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::nn::tensor::values;
+    use burn::optim::SgdConfig;
+
+    #[test]
+    fn a_step_on_a_split_batch_equals_one_on_the_whole_batch() {
+        let device = train_device();
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let config = Seq2SeqConfig {
+            hidden: 6,
+            embedding: 4,
+            ..Seq2SeqConfig::default()
+        };
+        let model = config.init(2, 1, &mut rng, &device);
+        let (n, d, s, a) = (5, 3, 2, 1);
+        let mut uniform =
+            |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let delays = vec![3, 1, 2, 3, 2];
+        let (states, mut actions, mut targets) =
+            (uniform(n * s), uniform(n * d * a), uniform(n * d * s));
+        for (b, &k) in delays.iter().enumerate() {
+            actions[(b * d + k) * a..(b + 1) * d * a].fill(0.0);
+            targets[(b * d + k) * s..(b + 1) * d * s].fill(0.0);
+        }
+        let batch = Seq2SeqBatch {
+            states,
+            actions,
+            targets,
+            delays,
+            max_delay: d,
+            state_dim: s,
+            action_dim: a,
+        };
+        let split = SplitBatch::new(&batch, &device, 0.5, &mut ChaCha8Rng::seed_from_u64(9));
+        // The same draws for the whole batch: each half's rows, zero-padded to the longest.
+        let mut feed = vec![0.0; n * d];
+        let mut row = 0;
+        for (input, half_feed) in &split.halves {
+            let steps = input.steps();
+            for (r, chunk) in values(half_feed.clone()).unwrap().chunks(steps).enumerate() {
+                feed[(row + r) * d..(row + r) * d + steps].copy_from_slice(chunk);
+            }
+            row += input.delays.len();
+        }
+        let whole = Seq2SeqInput::new(&batch, &device);
+        let feed = Tensor::from_data(TensorData::new(feed, [n, d]), &device);
+        // Plain SGD, so the weights after a step differ exactly as the gradients do.
+        let mut by_whole = model.clone();
+        let loss = by_whole.loss(
+            by_whole.decode(&by_whole.encode(&whole), &whole, &feed),
+            &whole,
+        );
+        let whole_value = f64::from(scalar(loss.clone()).unwrap());
+        let grads = GradientsParams::from_grads(loss.backward(), &by_whole);
+        by_whole = SgdConfig::new().init().step(0.5, by_whole, grads);
+        let mut by_halves = model;
+        let split_value =
+            train_step(&mut by_halves, &mut SgdConfig::new().init(), 0.5, &split).unwrap();
+        assert!(
+            (whole_value - split_value).abs() < 1e-6,
+            "{whole_value} vs {split_value}"
+        );
+        let weights = |m: &Seq2Seq| {
+            [
+                &m.encoder_gru.hidden,
+                &m.decoder_gru.input,
+                &m.output,
+                &m.state_embedding,
+            ]
+            .iter()
+            .flat_map(|l| values(l.weight.val()).unwrap())
+            .collect::<Vec<f32>>()
+        };
+        for (x, y) in weights(&by_whole).iter().zip(weights(&by_halves)) {
+            assert!((x - y).abs() < 1e-6, "{x} vs {y}");
+        }
+        assert_ne!(
+            weights(&by_whole),
+            weights(&config.init(2, 1, &mut ChaCha8Rng::seed_from_u64(4), &device))
+        );
+    }
 }
