@@ -1,6 +1,6 @@
 //! `deer bench pretrain`: a seq2seq training step, deer against PyTorch, 1 and 2 threads.
 
-use crate::encoders::gru_seq2seq::bench::{PretrainShapes, train_step_micros};
+use crate::encoders::gru_seq2seq::bench::{PretrainShapes, encode_micros, train_step_micros};
 use crate::torch_reference::{flags, median_micros};
 use crate::{Error, Result};
 
@@ -8,7 +8,8 @@ use crate::{Error, Result};
 const TORCH_SCRIPT: &str = include_str!("../scripts/gru_seq2seq_reference.py");
 
 /// Prints both engines' median ms per step, pairs/s and their ratio, at 1 and 2 threads;
-/// each thread count runs deer and PyTorch back to back. Without PyTorch, deer's alone.
+/// each thread count runs deer and PyTorch back to back (without PyTorch, deer's alone).
+/// Then the online encoder's per-step latency at `D = 8`.
 pub fn pretrain(repeats: u64, torch_python: &str) -> Result<()> {
     let repeats = usize::try_from(repeats).map_err(|e| Error::spec(e.to_string()))?;
     let s = PretrainShapes::default();
@@ -59,5 +60,10 @@ pub fn pretrain(repeats: u64, torch_python: &str) -> Result<()> {
         };
         crate::cli::print_lines([line])?;
     }
-    Ok(())
+    let (incremental, fresh) = encode_micros(s, repeats.max(50))?;
+    crate::cli::print_lines([format!(
+        "DEER's encoder, one info state at D = {} (1 thread, median): {incremental:.0} µs when \
+         it grew by one action (cached), {fresh:.0} µs for a newly received state",
+        s.max_delay
+    )])
 }

@@ -1,11 +1,13 @@
-//! `deer bench pretrain`: the time of one seq2seq training step, on a pool of a given size.
+//! `deer bench pretrain`: the time of one seq2seq training step, on a pool of a given size,
+//! and the latency of the online encoder.
 
 use std::time::Instant;
 
-use deer_core::{Error, Result};
+use deer_core::{Encoder, Error, InfoState, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::encoder::{Output, Seq2SeqEncoder};
 use super::model::Seq2SeqConfig;
 use super::pretrain::{SplitBatch, train_step};
 use crate::info_state_dataset::Seq2SeqBatch;
@@ -102,5 +104,65 @@ pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize)
             .get(times.len() / 2)
             .copied()
             .ok_or_else(|| Error::spec("pretrain bench: repeats must be at least 1"))
+    })
+}
+
+/// Median microseconds of one `encode` by DEER's online encoder at delay `shapes.max_delay`
+/// on a one-thread pool: `(incremental, fresh)`, where incremental is the info state of the
+/// previous call plus one action (one GRU step from the cached states) and fresh is a newly
+/// received state with all `D` actions (`D + 1` GRU steps).
+pub fn encode_micros(shapes: PretrainShapes, repeats: usize) -> Result<(f64, f64)> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| Error::Other(format!("cannot build a thread pool: {e}")))?;
+    pool.install(|| {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let config = Seq2SeqConfig {
+            hidden: shapes.hidden,
+            embedding: shapes.embedding,
+            ..Seq2SeqConfig::default()
+        };
+        let device = crate::nn::tensor::plain_device();
+        let model = config.init(shapes.state, shapes.action, &mut rng, &device);
+        let mut encoder =
+            Seq2SeqEncoder::new(model, Output::Representation, shapes.state, shapes.action);
+        let (d, a) = (shapes.max_delay, shapes.action);
+        let mut uniform =
+            |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let info = |state_time: u64, actions: Vec<f32>, state: Vec<f32>| InfoState {
+            time: state_time + (actions.len() / a) as u64,
+            state,
+            actions,
+            action_dim: a,
+            state_time,
+        };
+        let median = |mut times: Vec<f64>| -> Result<f64> {
+            times.sort_by(f64::total_cmp);
+            times
+                .get(times.len() / 2)
+                .copied()
+                .ok_or_else(|| Error::spec("encode bench: repeats must be at least 1"))
+        };
+        let (mut incremental, mut fresh) = (Vec::new(), Vec::new());
+        for r in 0..repeats.max(1) + 3 {
+            let (state, actions) = (uniform(shapes.state), uniform(d * a));
+            let t = (r * 100) as u64;
+            // Warm the cache at delay D - 1, then time the step that adds the D-th action.
+            encoder.encode(&info(t, actions[..(d - 1) * a].to_vec(), state.clone()))?;
+            let grown = info(t, actions.clone(), state);
+            let start = Instant::now();
+            encoder.encode(&grown)?;
+            let one = start.elapsed().as_secs_f64() * 1e6;
+            let other = info(t + 1, actions, uniform(shapes.state));
+            let start = Instant::now();
+            encoder.encode(&other)?;
+            let all = start.elapsed().as_secs_f64() * 1e6;
+            if r >= 3 {
+                incremental.push(one);
+                fresh.push(all);
+            }
+        }
+        Ok((median(incremental)?, median(fresh)?))
     })
 }
