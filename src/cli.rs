@@ -47,6 +47,44 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
         threads: Option<u64>,
     },
+    /// Train each spec with each seed, one run after another, then print the final eval
+    /// returns grouped over seeds (as `deer report`).
+    Sweep {
+        /// The run specs (TOML).
+        #[arg(required = true)]
+        specs: Vec<PathBuf>,
+        /// The seeds, comma-separated (each replaces the spec's `seed`).
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        seeds: Vec<u64>,
+        /// Folder the run folders are created in.
+        #[arg(long, default_value = "runs")]
+        runs_dir: PathBuf,
+        /// The random policy's return, for normalized scores (with --expert-return).
+        #[arg(long, allow_hyphen_values = true)]
+        random_return: Option<f64>,
+        /// The expert's return, for normalized scores (with --random-return).
+        #[arg(long, allow_hyphen_values = true)]
+        expert_return: Option<f64>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+        /// Worker threads for the networks' arithmetic (default: one per core).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        threads: Option<u64>,
+    },
+    /// Print the final eval returns of run folders grouped over seeds (mean ± std), with
+    /// the paper's normalized score (mean ± variance) given the two reference returns.
+    Report {
+        /// Run folders, or folders of run folders (e.g. `runs`).
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// The random policy's return, for normalized scores (with --expert-return).
+        #[arg(long, allow_hyphen_values = true)]
+        random_return: Option<f64>,
+        /// The expert's return, for normalized scores (with --random-return).
+        #[arg(long, allow_hyphen_values = true)]
+        expert_return: Option<f64>,
+    },
     /// Continue a stopped run (Ctrl-C, --stop-after, a crash) from its checkpoint, exactly as
     /// if it had not stopped, in its own folder.
     Resume {
@@ -246,6 +284,30 @@ fn execute(command: Command) -> crate::Result<ExitCode> {
             quiet,
             threads,
         } => in_pool(threads, || pretrain(&spec, &out_dir, quiet)).map(|()| ExitCode::SUCCESS),
+        Command::Sweep {
+            specs,
+            seeds,
+            runs_dir,
+            random_return,
+            expert_return,
+            quiet,
+            threads,
+        } => {
+            let normalization = crate::report::normalization(random_return, expert_return)?;
+            let options = train_options(runs_dir, quiet, None);
+            in_pool(threads, || {
+                crate::report::sweep(&specs, &seeds, &options, normalization)
+            })
+            .map(|()| ExitCode::SUCCESS)
+        }
+        Command::Report {
+            paths,
+            random_return,
+            expert_return,
+        } => {
+            let normalization = crate::report::normalization(random_return, expert_return)?;
+            crate::report::report(&paths, normalization).map(|()| ExitCode::SUCCESS)
+        }
         Command::Check { spec } => check(&spec).map(|()| ExitCode::SUCCESS),
         Command::List => list().map(|()| ExitCode::SUCCESS),
         Command::DelayTrace { spec, steps, seed } => {

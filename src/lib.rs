@@ -11,6 +11,7 @@ pub mod cli;
 mod env_tools;
 mod logger;
 mod minari_tools;
+mod report;
 mod torch_reference;
 
 pub use deer_algos as algos;

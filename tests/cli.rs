@@ -384,3 +384,55 @@ fn collect_mixes_random_and_checkpoint_episodes_reproducibly() {
         stderr(&out)
     );
 }
+
+#[test]
+fn sweep_runs_every_spec_and_seed_and_report_groups_them() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, delay) in [("a.toml", 1), ("b.toml", 2)] {
+        std::fs::write(
+            dir.path().join(name),
+            format!(
+                "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = {delay}\n\
+                 [agent]\ntype = \"random\"\n[train]\ntotal_steps = 200\n[eval]\nevery = 0\n\
+                 episodes = 2\n"
+            ),
+        )
+        .unwrap();
+    }
+    let out = deer(
+        &[
+            "sweep",
+            "a.toml",
+            "b.toml",
+            "--seeds",
+            "1,2",
+            "--quiet",
+            "--random-return",
+            "-1200",
+            "--expert-return",
+            "-150",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    for group in ["pendulum__random__const1 ", "pendulum__random__const2 "] {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(group))
+            .unwrap_or_else(|| panic!("{text}"));
+        assert!(
+            line.contains(" 2 ") && line.contains("s1=") && line.contains("s2="),
+            "{line}"
+        );
+    }
+    assert!(
+        text.contains("normalized = (R - -1200) / (-150 - -1200)"),
+        "{text}"
+    );
+    let out = deer(&["report", "runs"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(stdout(&out).lines().count(), 3, "{}", stdout(&out));
+    let out = deer(&["report", "runs", "--random-return", "-1"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}
