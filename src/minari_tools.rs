@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
-use crate::{Error, Result, Trajectories};
+#[cfg(feature = "python")]
+use crate::Trajectories;
+use crate::{Error, Result};
 
 /// Imports the local Minari dataset `id` as a trajectory file at `out`.
 #[cfg(feature = "python")]
@@ -49,7 +51,6 @@ pub fn import(_id: &str, _out: &Path) -> Result<()> {
 /// Without the `python` feature there is no Minari.
 #[cfg(not(feature = "python"))]
 pub fn export(_file: &Path, _id: &str) -> Result<()> {
-    let _ = Trajectories::load;
     Err(unavailable())
 }
 

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{deer, stderr, stdout};
+use common::{deer, metrics_without_timings, stderr, stdout};
 
 /// A DEER run spec on Pendulum at constant delay 2 with `encoder` (`gru_seq2seq` or
 /// `predicted_state`) and a pretraining small enough for a test.
@@ -253,16 +253,6 @@ every = 0
 episodes = 1
 "#;
 
-/// The metric rows of a run folder, less the wall-clock ones.
-fn metric_rows(run: &std::path::Path) -> Vec<String> {
-    std::fs::read_to_string(run.join("metrics.csv"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains(",time/"))
-        .map(str::to_string)
-        .collect()
-}
-
 #[test]
 fn online_deer_refits_on_its_own_interaction_and_resumes_exactly() {
     let dir = tempfile::tempdir().unwrap();
@@ -273,7 +263,7 @@ fn online_deer_refits_on_its_own_interaction_and_resumes_exactly() {
     );
     assert!(out.status.success(), "{}", stderr(&out));
     let run = "pendulum__sac-online_seq2seq__rd1-2-0.4__s3";
-    let whole = metric_rows(&dir.path().join("whole").join(run));
+    let whole = metrics_without_timings(&dir.path().join("whole").join(run));
     let refits: Vec<&String> = whole
         .iter()
         .filter(|l| l.contains("encoder/refit_val_mse"))
@@ -300,5 +290,5 @@ fn online_deer_refits_on_its_own_interaction_and_resumes_exactly() {
     let folder = dir.path().join("split").join(run);
     let out = deer(&["resume", folder.to_str().unwrap(), "--quiet"], dir.path());
     assert!(out.status.success(), "{}", stderr(&out));
-    assert_eq!(metric_rows(&folder), whole);
+    assert_eq!(metrics_without_timings(&folder), whole);
 }

@@ -3,6 +3,9 @@
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
+mod common;
+
+use common::metrics_without_timings;
 use deer::trainer::{self, TrainOptions};
 use deer::{ActMode, AgentContext, AgentSpec, BoxSpace, InfoState, RunSpec};
 
@@ -45,16 +48,6 @@ fn sacas_trains_through_the_trainer_and_logs_its_losses() {
             .join("checkpoint/actor.safetensors")
             .is_file()
     );
-}
-
-/// `metrics.csv` without the timing rows, which differ between any two runs.
-fn metrics_without_timings(run_dir: &std::path::Path) -> Vec<String> {
-    std::fs::read_to_string(run_dir.join("metrics.csv"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains("time/sps"))
-        .map(str::to_string)
-        .collect()
 }
 
 #[test]

@@ -23,3 +23,14 @@ pub fn stdout(out: &Output) -> String {
 pub fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
+
+/// A run folder's `metrics.csv` rows less the wall-clock ones (`time/...`), which differ
+/// between any two runs; everything else must not.
+pub fn metrics_without_timings(run_dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(run_dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.contains(",time/"))
+        .map(str::to_string)
+        .collect()
+}

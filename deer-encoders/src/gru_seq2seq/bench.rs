@@ -46,7 +46,7 @@ impl Default for PretrainShapes {
 }
 
 /// A random batch of these shapes, delays uniform in `1..=D`.
-fn random_batch(shapes: PretrainShapes, rng: &mut ChaCha8Rng) -> Seq2SeqBatch {
+pub(crate) fn random_batch(shapes: PretrainShapes, rng: &mut ChaCha8Rng) -> Seq2SeqBatch {
     let (n, d, s, a) = (shapes.batch, shapes.max_delay, shapes.state, shapes.action);
     let mut normal =
         |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };

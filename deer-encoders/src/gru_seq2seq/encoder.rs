@@ -70,65 +70,48 @@ impl PretrainedSeq2Seq {
     }
 }
 
-/// DEER's encoder: the pretrained seq2seq's representation `h_{d+1}` (`K1` values).
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct GruSeq2SeqEncoderSpec(pub PretrainedSeq2Seq);
+/// An encoder plugin over a [`PretrainedSeq2Seq`] that returns `output`: the spec type, its
+/// `EncoderSpec` impl and its registration.
+macro_rules! seq2seq_encoder_plugin {
+    ($(#[$doc:meta])* $spec:ident, $name:literal, $output:expr, $summary:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Serialize, Deserialize)]
+        #[serde(transparent)]
+        pub struct $spec(pub PretrainedSeq2Seq);
 
-#[typetag::serde(name = "gru_seq2seq")]
-impl EncoderSpec for GruSeq2SeqEncoderSpec {
-    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
-        let dir = self.0.resolve(&ArtifactStore::from_env())?;
-        Ok(Box::new(Seq2SeqEncoder::load(
-            &dir,
-            ctx,
-            Output::Representation,
-        )?))
-    }
+        #[typetag::serde(name = $name)]
+        impl EncoderSpec for $spec {
+            fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+                let dir = self.0.resolve(&ArtifactStore::from_env())?;
+                Ok(Box::new(Seq2SeqEncoder::load(&dir, ctx, $output)?))
+            }
 
-    fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
-        self.0.prepare(store, progress)
-    }
+            fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
+                self.0.prepare(store, progress)
+            }
 
-    fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
-        self.0.missing_artifacts(store)
-    }
+            fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
+                self.0.missing_artifacts(store)
+            }
+        }
+
+        deer_core::register_plugin!(Encoder, $name, $summary);
+    };
 }
 
-deer_core::register_plugin!(
-    Encoder,
+seq2seq_encoder_plugin!(
+    /// DEER's encoder: the pretrained seq2seq's representation `h_{d+1}` (`K1` values).
+    GruSeq2SeqEncoderSpec,
     "gru_seq2seq",
+    Output::Representation,
     "DEER: a pretrained GRU seq2seq's representation of the info state (frozen; `checkpoint` or [encoder.pretrain])"
 );
 
-/// DOLPS's encoder: the pretrained seq2seq's prediction of the current state, `ŝ_{t+d}`.
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct PredictedStateEncoderSpec(pub PretrainedSeq2Seq);
-
-#[typetag::serde(name = "predicted_state")]
-impl EncoderSpec for PredictedStateEncoderSpec {
-    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
-        let dir = self.0.resolve(&ArtifactStore::from_env())?;
-        Ok(Box::new(Seq2SeqEncoder::load(
-            &dir,
-            ctx,
-            Output::PredictedState,
-        )?))
-    }
-
-    fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
-        self.0.prepare(store, progress)
-    }
-
-    fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
-        self.0.missing_artifacts(store)
-    }
-}
-
-deer_core::register_plugin!(
-    Encoder,
+seq2seq_encoder_plugin!(
+    /// DOLPS's encoder: the pretrained seq2seq's prediction of the current state, `ŝ_{t+d}`.
+    PredictedStateEncoderSpec,
     "predicted_state",
+    Output::PredictedState,
     "DOLPS: a pretrained seq2seq decoder's prediction of the current state (`checkpoint` or [encoder.pretrain])"
 );
 

@@ -665,25 +665,16 @@ mod tests {
             ..Seq2SeqConfig::default()
         };
         let model = config.init(2, 1, &mut rng, &device);
-        let (n, d, s, a) = (5, 3, 2, 1);
-        let mut uniform =
-            |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
-        let delays = vec![3, 1, 2, 3, 2];
-        let (states, mut actions, mut targets) =
-            (uniform(n * s), uniform(n * d * a), uniform(n * d * s));
-        for (b, &k) in delays.iter().enumerate() {
-            actions[(b * d + k) * a..(b + 1) * d * a].fill(0.0);
-            targets[(b * d + k) * s..(b + 1) * d * s].fill(0.0);
-        }
-        let batch = Seq2SeqBatch {
-            states,
-            actions,
-            targets,
-            delays,
-            max_delay: d,
-            state_dim: s,
-            action_dim: a,
+        let shapes = crate::gru_seq2seq::bench::PretrainShapes {
+            state: 2,
+            action: 1,
+            hidden: 6,
+            embedding: 4,
+            max_delay: 3,
+            batch: 5,
         };
+        let batch = crate::gru_seq2seq::bench::random_batch(shapes, &mut rng);
+        let (n, d) = (shapes.batch, shapes.max_delay);
         let split = SplitBatch::new(&batch, &device, 0.5, &mut ChaCha8Rng::seed_from_u64(9));
         // The same draws for the whole batch: each half's rows, zero-padded to the longest.
         let mut feed = vec![0.0; n * d];
