@@ -6,13 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::prelude::*;
-use deer_algos::sac::update::{MinibatchTensors, Noise, actor_loss, critic_losses, update_on};
+use deer_algos::sac::networks::NamedTensor;
+use deer_algos::sac::update::{Noise, actor_gradient, critic_gradients, update_on};
 use deer_algos::{Sac, SacSpec};
+use deer_core::replay::Batch;
 use deer_core::{AgentContext, BoxSpace};
-use deer_encoders::nn::Mlp;
-use deer_encoders::nn::store;
-use deer_encoders::nn::tensor::{matrix, plain_device, train_device, values};
 use safetensors::SafeTensors;
 
 const OBS: usize = 5;
@@ -48,23 +46,39 @@ impl Data {
         (view.shape().to_vec(), values)
     }
 
-    fn matrix(&self, name: &str, device: &Device) -> Tensor<2> {
-        let (shape, v) = self.get(name);
-        matrix(v, shape[0], shape[1], device)
+    fn values(&self, name: &str) -> Vec<f32> {
+        self.get(name).1
     }
 
     fn scalar(&self, name: &str) -> f32 {
         self.get(name).1[0]
     }
 
-    fn batch(&self) -> MinibatchTensors {
-        let d = train_device();
-        MinibatchTensors {
-            obs: self.matrix("obs", &d),
-            actions: self.matrix("actions", &d),
-            rewards: self.matrix("rewards", &d),
-            next_obs: self.matrix("next_obs", &d),
-            terminated: self.matrix("terminated", &d),
+    fn batch(&self) -> Batch {
+        Batch {
+            obs: self.values("obs"),
+            actions: self.values("actions"),
+            rewards: self.values("rewards"),
+            next_obs: self.values("next_obs"),
+            terminated: self.values("terminated"),
+            truncated: vec![0.0; BATCH],
+        }
+    }
+
+    /// A reader of the safetensors file `file` for the networks' `set_named`.
+    fn read_weights(file: &str) -> impl FnMut(&str, &[usize]) -> deer_core::Result<Vec<f32>> {
+        let bytes = std::fs::read(fixtures().join(file)).unwrap();
+        move |name, shape| {
+            let tensors = SafeTensors::deserialize(&bytes).unwrap();
+            let view = tensors
+                .tensor(name)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(view.shape(), shape, "{name}");
+            Ok(view
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect())
         }
     }
 }
@@ -79,27 +93,14 @@ fn sac() -> Sac {
     };
     let space = BoxSpace::uniform(-2.0, 2.0, ACT).unwrap();
     let mut sac = Sac::new(spec, &AgentContext::new(OBS, space, 0, 0)).unwrap();
-    store::load(sac.actor_mut(), &fixtures().join("actor.safetensors")).unwrap();
-    store::load(sac.critic_mut(), &fixtures().join("critic.safetensors")).unwrap();
+    sac.actor_mut()
+        .set_named(&mut Data::read_weights("actor.safetensors"))
+        .unwrap();
+    sac.critic_mut()
+        .set_named(&mut Data::read_weights("critic.safetensors"))
+        .unwrap();
     sac.sync_copies();
     sac
-}
-
-/// `(name, weight, bias)` of every layer, names as PyTorch's.
-fn layers<'a>(prefix: &str, mlp: &'a Mlp) -> Vec<(String, &'a burn::nn::Linear)> {
-    mlp.layers
-        .iter()
-        .enumerate()
-        .map(|(i, l)| (format!("{prefix}.layers.{i}"), l))
-        .collect()
-}
-
-/// PyTorch's `[out, in]` weight as burn's `[in, out]`.
-fn transpose(shape: &[usize], v: &[f32]) -> Vec<f32> {
-    let (rows, cols) = (shape[0], shape[1]);
-    (0..cols)
-        .flat_map(|c| (0..rows).map(move |r| v[r * cols + c]))
-        .collect()
 }
 
 fn assert_close(what: &str, ours: &[f32], theirs: &[f32]) {
@@ -112,57 +113,30 @@ fn assert_close(what: &str, ours: &[f32], theirs: &[f32]) {
     assert!(worst <= 1e-5, "{what}: largest scaled difference {worst:e}");
 }
 
-/// Compares each layer's weight and bias (or their gradients) with the fixture's `key.*`.
-fn compare_layers(
-    data: &Data,
-    key: &str,
-    named: Vec<(String, &burn::nn::Linear)>,
-    read: impl Fn(&burn::nn::Linear) -> (Vec<f32>, Vec<f32>),
-) {
-    for (name, layer) in named {
-        let (w, b) = read(layer);
-        let (shape, expected_w) = data.get(&format!("{key}.{name}.weight"));
-        assert_close(
-            &format!("{key}.{name}.weight"),
-            &w,
-            &transpose(&shape, &expected_w),
-        );
-        let (_, expected_b) = data.get(&format!("{key}.{name}.bias"));
-        assert_close(&format!("{key}.{name}.bias"), &b, &expected_b);
+/// Compares every named array (weights or gradients, PyTorch's layout) with the
+/// fixture's `key.<name>`.
+fn compare(data: &Data, key: &str, named: &[NamedTensor]) {
+    assert!(!named.is_empty());
+    for t in named {
+        let name = format!("{key}.{}", t.name);
+        let (shape, expected) = data.get(&name);
+        assert_eq!(shape, t.shape, "{name}: shape");
+        assert_close(&name, &t.values, &expected);
     }
-}
-
-fn critic_layers(sac: &mut Sac) -> Vec<(String, &burn::nn::Linear)> {
-    let critic = sac.critic_mut();
-    let mut all = layers("q1", &critic.q1);
-    all.extend(layers("q2", &critic.q2));
-    all
 }
 
 #[test]
 fn critic_losses_and_gradients_match_pytorch() {
     let data = Data::load();
     let mut sac = sac();
-    let batch = data.batch();
-    let (qf1, qf2) = critic_losses(&sac, &batch, data.matrix("noise_next", &plain_device()));
-    assert_close(
-        "qf1",
-        &values(qf1.clone()).unwrap(),
-        &[data.scalar("expected.qf1_loss")],
-    );
-    assert_close(
-        "qf2",
-        &values(qf2.clone()).unwrap(),
-        &[data.scalar("expected.qf2_loss")],
-    );
-    let grads = (qf1 + qf2).backward();
-    let grad = |t: Tensor<2>| values(t.grad(&grads).unwrap()).unwrap();
-    let grad1 = |t: Tensor<1>| values(t.grad(&grads).unwrap()).unwrap();
-    compare_layers(
+    let ([qf1, qf2], [g1, g2]) =
+        critic_gradients(&mut sac, &data.batch(), &data.values("noise_next"));
+    assert_close("qf1", &[qf1], &[data.scalar("expected.qf1_loss")]);
+    assert_close("qf2", &[qf2], &[data.scalar("expected.qf2_loss")]);
+    compare(
         &data,
         "expected.critic_grad",
-        critic_layers(&mut sac),
-        |l| (grad(l.weight.val()), grad1(l.bias.as_ref().unwrap().val())),
+        &sac.critic().named([&g1, &g2]),
     );
 }
 
@@ -170,23 +144,18 @@ fn critic_losses_and_gradients_match_pytorch() {
 fn actor_loss_and_gradients_match_pytorch() {
     let data = Data::load();
     let mut sac = sac();
-    let obs = data.matrix("obs", &train_device());
-    let loss = actor_loss(&sac, obs, data.matrix("noise_actor_0", &train_device())).unwrap();
+    let (loss, grads) =
+        actor_gradient(&mut sac, &data.values("obs"), &data.values("noise_actor_0"));
     assert_close(
         "actor loss",
-        &[loss.value],
+        &[loss],
         &[data.scalar("expected.initial_actor_loss")],
     );
-    let grads = loss.surrogate.backward();
-    let grad = |t: Tensor<2>| values(t.grad(&grads).unwrap()).unwrap();
-    let grad1 = |t: Tensor<1>| values(t.grad(&grads).unwrap()).unwrap();
-    let actor = sac.actor_mut();
-    let mut named = layers("trunk", &actor.trunk);
-    named.extend(layers("mean", &actor.mean));
-    named.extend(layers("log_std", &actor.log_std));
-    compare_layers(&data, "expected.initial_actor_grad", named, |l| {
-        (grad(l.weight.val()), grad1(l.bias.as_ref().unwrap().val()))
-    });
+    compare(
+        &data,
+        "expected.initial_actor_grad",
+        &sac.actor().named(&grads),
+    );
 }
 
 #[test]
@@ -194,17 +163,17 @@ fn one_full_update_matches_pytorch() {
     let data = Data::load();
     let mut sac = sac();
     let noise = Noise {
-        next: data.matrix("noise_next", &plain_device()),
+        next: data.values("noise_next"),
         actor_steps: (0..2)
             .map(|i| {
                 (
-                    data.matrix(&format!("noise_actor_{i}"), &train_device()),
-                    data.matrix(&format!("noise_alpha_{i}"), &plain_device()),
+                    data.values(&format!("noise_actor_{i}")),
+                    data.values(&format!("noise_alpha_{i}")),
                 )
             })
             .collect(),
     };
-    let losses = update_on(&mut sac, data.batch(), noise).unwrap();
+    let losses = update_on(&mut sac, &data.batch(), &noise).unwrap();
     assert_close("qf1", &[losses.qf1], &[data.scalar("expected.qf1_loss")]);
     assert_close(
         "actor",
@@ -221,36 +190,16 @@ fn one_full_update_matches_pytorch() {
         &[sac.alpha().ln() as f32],
         &[data.scalar("expected.log_alpha")],
     );
-    let read = |l: &burn::nn::Linear| {
-        (
-            values(l.weight.val()).unwrap(),
-            values(l.bias.as_ref().unwrap().val()).unwrap(),
-        )
-    };
-    compare_layers(
+    let critic = sac.critic();
+    compare(
         &data,
         "expected.critic_after",
-        critic_layers(&mut sac),
-        read,
+        &critic.named([critic.q[0].params(), critic.q[1].params()]),
     );
-    let actor = sac.actor_mut();
-    let mut named = layers("trunk", &actor.trunk);
-    named.extend(layers("mean", &actor.mean));
-    named.extend(layers("log_std", &actor.log_std));
-    compare_layers(&data, "expected.actor_after", named, read);
-
-    // The actor step used a frozen copy of the critics: the critics themselves must still
-    // learn (burn can freeze the original along with a copy).
-    let (qf1, qf2) = critic_losses(
-        &sac,
-        &data.batch(),
-        data.matrix("noise_next", &plain_device()),
+    let actor = sac.actor();
+    compare(
+        &data,
+        "expected.actor_after",
+        &actor.named(actor.net.params()),
     );
-    let grads = (qf1 + qf2).backward();
-    for (name, layer) in critic_layers(&mut sac) {
-        assert!(
-            layer.weight.val().grad(&grads).is_some(),
-            "{name}.weight has no gradient"
-        );
-    }
 }

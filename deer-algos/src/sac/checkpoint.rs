@@ -2,24 +2,23 @@
 //!
 //! | file | what |
 //! |---|---|
-//! | `actor.bpk`, `critic.bpk` | the trained networks in burn's format, which keeps the parameter ids the optimizer states are keyed by |
-//! | `actor_optim.bpk`, `q1_optim.bpk`, `q2_optim.bpk` | the Adam moments and step counts |
+//! | `actor.safetensors`, `critic.safetensors`, `critic_target.safetensors` | the networks in PyTorch's layout and names (read with `safetensors.torch.load_file`) |
+//! | `optimizer.safetensors` | the Adam moments of the actor and of each critic, flat |
 //! | `replay.safetensors` | the replay buffer ([`ReplayBuffer::save`]) |
-//! | `sac_state.json` | `log α`, its Adam state, the update count, the agent's RNG, the last actor/α losses |
-//! | `actor.safetensors`, `critic.safetensors`, `critic_target.safetensors` | the weights in PyTorch's layout (read with `safetensors.torch.load_file`); the target critics are only kept here |
+//! | `sac_state.json` | `log α`, its Adam state, the Adam step counts, the update count, the agent's RNG, the last actor/α losses |
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
-use burn::module::Module;
-use burn::optim::OptimizerRecord;
-use burn::store::{BurnpackStore, ModuleSnapshot};
 use deer_core::replay::ReplayBuffer;
+use deer_core::tensor_file::{self, Column, TensorFile};
 use deer_core::{Error, Result};
-use deer_encoders::nn::{ScalarAdam, store};
+use deer_encoders::nn::{ScalarAdam, SliceAdam};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::Sac;
+use super::networks::NamedTensor;
 
 /// What `sac_state.json` holds.
 #[derive(Serialize, Deserialize)]
@@ -27,6 +26,8 @@ use super::Sac;
 struct ScalarState {
     log_alpha: f64,
     alpha_optim: ScalarAdam,
+    /// Adam's step counts: the actor's, then each critic's.
+    optim_steps: [u64; 3],
     updates: u64,
     rng: ChaCha8Rng,
     last_actor_losses: Option<(f32, Option<f32>)>,
@@ -34,22 +35,40 @@ struct ScalarState {
 
 const STATE_FILE: &str = "sac_state.json";
 const REPLAY_FILE: &str = "replay.safetensors";
+const OPTIMIZER_FILE: &str = "optimizer.safetensors";
+const WEIGHTS_FORMAT: &str = "deer-sac-weights-v1";
+const OPTIMIZER_FORMAT: &str = "deer-sac-optimizer-v1";
 
 /// Writes `sac`'s whole state into the folder `dir`.
 pub(super) fn save(sac: &Sac, dir: &Path) -> Result<()> {
-    save_native(&sac.actor, &dir.join("actor.bpk"))?;
-    save_native(&sac.critic, &dir.join("critic.bpk"))?;
-    save_optimizer(&sac.actor_optim, &dir.join("actor_optim.bpk"))?;
-    let [q1_optim, q2_optim] = &sac.critic_optims;
-    save_optimizer(q1_optim, &dir.join("q1_optim.bpk"))?;
-    save_optimizer(q2_optim, &dir.join("q2_optim.bpk"))?;
+    let critic = |c: &super::TwinCritic| c.named([c.q[0].params(), c.q[1].params()]);
+    write_weights(
+        &dir.join("actor.safetensors"),
+        &sac.actor.named(sac.actor.net.params()),
+    )?;
+    write_weights(&dir.join("critic.safetensors"), &critic(&sac.critic))?;
+    write_weights(&dir.join("critic_target.safetensors"), &critic(&sac.target))?;
+    let [q1, q2] = &sac.critic_optims;
+    let mut columns = Vec::new();
+    for (name, adam) in [("actor", &sac.actor_optim), ("q1", q1), ("q2", q2)] {
+        columns.push(Column::f32(
+            &format!("{name}.m"),
+            vec![adam.m.len()],
+            &adam.m,
+        ));
+        columns.push(Column::f32(
+            &format!("{name}.v"),
+            vec![adam.v.len()],
+            &adam.v,
+        ));
+    }
+    let metadata = BTreeMap::from([("format".to_string(), OPTIMIZER_FORMAT.to_string())]);
+    tensor_file::write(&dir.join(OPTIMIZER_FILE), &columns, &metadata)?;
     sac.buffer.save(&dir.join(REPLAY_FILE))?;
-    store::save(&sac.actor, &dir.join("actor.safetensors"))?;
-    store::save(&sac.critic, &dir.join("critic.safetensors"))?;
-    store::save(&sac.target, &dir.join("critic_target.safetensors"))?;
     let state = ScalarState {
         log_alpha: sac.log_alpha,
         alpha_optim: sac.alpha_optim,
+        optim_steps: [sac.actor_optim.t, q1.t, q2.t],
         updates: sac.updates,
         rng: sac.rng.clone(),
         last_actor_losses: sac.last_actor_losses,
@@ -57,6 +76,16 @@ pub(super) fn save(sac: &Sac, dir: &Path) -> Result<()> {
     let path = dir.join(STATE_FILE);
     let json = serde_json::to_vec(&state).map_err(|e| Error::Other(e.to_string()))?;
     std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+}
+
+/// Writes named arrays as a safetensors file (in PyTorch's layout).
+fn write_weights(path: &Path, tensors: &[NamedTensor]) -> Result<()> {
+    let columns: Vec<Column> = tensors
+        .iter()
+        .map(|t| Column::f32(&t.name, t.shape.clone(), &t.values))
+        .collect();
+    let metadata = BTreeMap::from([("format".to_string(), WEIGHTS_FORMAT.to_string())]);
+    tensor_file::write(path, &columns, &metadata)
 }
 
 /// Restores what [`save`] wrote into `sac`, which was built from the same spec and sizes.
@@ -75,22 +104,34 @@ pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
     let mut actor = sac.actor.clone();
     let mut critic = sac.critic.clone();
     let mut target = sac.target.clone();
-    load_native(&mut actor, &dir.join("actor.bpk"))?;
-    load_native(&mut critic, &dir.join("critic.bpk"))?;
-    store::load(&mut target, &dir.join("critic_target.safetensors"))?;
-    let actor_optim = load_optimizer(&dir.join("actor_optim.bpk"))?;
-    let q1_optim = load_optimizer(&dir.join("q1_optim.bpk"))?;
-    let q2_optim = load_optimizer(&dir.join("q2_optim.bpk"))?;
-    sac.actor_optim = sac.spec.adam.config().init().load_record(actor_optim);
-    let adam = sac.spec.adam.config();
-    sac.critic_optims = [
-        adam.init().load_record(q1_optim),
-        adam.init().load_record(q2_optim),
-    ];
-    sac.acting_actor = actor.valid();
+    let weights = |name: &str| TensorFile::read(&dir.join(name), WEIGHTS_FORMAT, "SAC weights");
+    let file = weights("actor.safetensors")?;
+    actor.set_named(&mut |name, shape| file.f32s(name, shape))?;
+    let file = weights("critic.safetensors")?;
+    critic.set_named(&mut |name, shape| file.f32s(name, shape))?;
+    let file = weights("critic_target.safetensors")?;
+    target.set_named(&mut |name, shape| file.f32s(name, shape))?;
+    let file = TensorFile::read(
+        &dir.join(OPTIMIZER_FILE),
+        OPTIMIZER_FORMAT,
+        "SAC optimizer state",
+    )?;
+    let moments = |name: &str, len: usize, t: u64| -> Result<SliceAdam> {
+        Ok(SliceAdam {
+            m: file.f32s(&format!("{name}.m"), &[len])?,
+            v: file.f32s(&format!("{name}.v"), &[len])?,
+            t,
+        })
+    };
+    let [t_actor, t1, t2] = state.optim_steps;
+    let actor_optim = moments("actor", actor.net.params().len(), t_actor)?;
+    let q1 = moments("q1", critic.q[0].params().len(), t1)?;
+    let q2 = moments("q2", critic.q[1].params().len(), t2)?;
     sac.actor = actor;
     sac.critic = critic;
     sac.target = target;
+    sac.actor_optim = actor_optim;
+    sac.critic_optims = [q1, q2];
     sac.buffer = buffer;
     sac.log_alpha = state.log_alpha;
     sac.alpha_optim = state.alpha_optim;
@@ -98,51 +139,4 @@ pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
     sac.rng = state.rng;
     sac.last_actor_losses = state.last_actor_losses;
     Ok(())
-}
-
-fn save_native<M: Module>(module: &M, path: &Path) -> Result<()> {
-    let mut store = BurnpackStore::from_file(path).overwrite(true);
-    module
-        .save_into(&mut store)
-        .map_err(|e| Error::Other(format!("saving {}: {e}", path.display())))
-}
-
-fn load_native<M: Module>(module: &mut M, path: &Path) -> Result<()> {
-    if !path.is_file() {
-        return Err(Error::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "no such checkpoint file"),
-        ));
-    }
-    let mut store = BurnpackStore::from_file(path);
-    let result = module
-        .load_from(&mut store)
-        .map_err(|e| Error::Other(format!("loading {}: {e}", path.display())))?;
-    if !result.missing.is_empty() || !result.errors.is_empty() {
-        return Err(Error::Other(format!(
-            "loading {}: missing {:?}, errors {:?}",
-            path.display(),
-            result.missing,
-            result.errors
-        )));
-    }
-    Ok(())
-}
-
-fn save_optimizer(optim: &burn::optim::ModuleOptimizer, path: &Path) -> Result<()> {
-    optim
-        .to_record()
-        .save(path)
-        .map_err(|e| Error::Other(format!("saving {}: {e}", path.display())))
-}
-
-fn load_optimizer(path: &Path) -> Result<OptimizerRecord> {
-    if !path.is_file() {
-        return Err(Error::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "no such checkpoint file"),
-        ));
-    }
-    OptimizerRecord::load(path)
-        .map_err(|e| Error::Other(format!("loading {}: {e}", path.display())))
 }

@@ -13,13 +13,10 @@ pub mod update;
 
 use std::path::Path;
 
-use burn::optim::ModuleOptimizer;
-use burn::prelude::*;
 use deer_core::agent::{ActMode, Agent, AgentContext, Metrics, Transition};
 use deer_core::replay::{Batch, ReplayBuffer};
 use deer_core::{AgentSpec, Error, InfoState, Result};
-use deer_encoders::nn::tensor::{matrix, plain_device, train_device, values};
-use deer_encoders::nn::{AdamSettings, ScalarAdam};
+use deer_encoders::nn::{AdamSettings, ScalarAdam, SliceAdam};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -138,15 +135,13 @@ pub struct Sac {
     obs_dim: usize,
     action_dim: usize,
     actor: Actor,
-    /// A copy of the actor without autodiff, for acting (refreshed after each actor update).
-    acting_actor: Actor,
     critic: TwinCritic,
-    /// The targets, without autodiff.
+    /// The Polyak-averaged target critics.
     target: TwinCritic,
-    actor_optim: ModuleOptimizer,
+    actor_optim: SliceAdam,
     /// One Adam per critic (per-parameter states, so the same as CleanRL's one optimizer
     /// over both), so the two critic steps can run in parallel.
-    critic_optims: [ModuleOptimizer; 2],
+    critic_optims: [SliceAdam; 2],
     log_alpha: f64,
     alpha_optim: ScalarAdam,
     target_entropy: f64,
@@ -154,6 +149,8 @@ pub struct Sac {
     bias: Vec<f32>,
     buffer: ReplayBuffer,
     batch: Batch,
+    /// The update's and acting's buffers.
+    work: update::Workspace,
     rng: ChaCha8Rng,
     updates: u64,
     /// The last actor and α losses (logged with every update, as CleanRL logs its last).
@@ -187,10 +184,10 @@ impl Sac {
             ));
         }
         let mut rng = ChaCha8Rng::seed_from_u64(ctx.seed);
-        let device = train_device();
-        let actor = Actor::new(obs_dim, action_dim, &spec.hidden, &mut rng, &device);
-        let critic = TwinCritic::new(obs_dim, action_dim, &spec.hidden, &mut rng, &device);
-        let target = critic.valid();
+        let actor = Actor::new(obs_dim, action_dim, &spec.hidden, &mut rng);
+        let critic = TwinCritic::new(obs_dim, action_dim, &spec.hidden, &mut rng);
+        let target = critic.clone();
+        let adam = |net: &deer_encoders::nn::DenseMlp| SliceAdam::new(net.params().len());
         let scale = space
             .low()
             .iter()
@@ -204,12 +201,11 @@ impl Sac {
             .map(|(l, h)| ((h + l) / 2.0) as f32)
             .collect();
         Ok(Self {
-            acting_actor: actor.valid(),
+            actor_optim: adam(&actor.net),
+            critic_optims: [adam(&critic.q[0]), adam(&critic.q[1])],
             actor,
             critic,
             target,
-            actor_optim: spec.adam.config().init(),
-            critic_optims: [spec.adam.config().init(), spec.adam.config().init()],
             log_alpha: if spec.autotune { 0.0 } else { spec.alpha.ln() },
             alpha_optim: ScalarAdam::default(),
             target_entropy: -(action_dim as f64),
@@ -217,6 +213,7 @@ impl Sac {
             bias,
             buffer: ReplayBuffer::new(spec.buffer_size, obs_dim, action_dim)?,
             batch: Batch::default(),
+            work: update::Workspace::default(),
             rng,
             updates: 0,
             last_actor_losses: None,
@@ -226,12 +223,22 @@ impl Sac {
         })
     }
 
-    /// The actor (on the training device).
+    /// The actor.
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+
+    /// The actor, mutably (e.g. to set its weights).
     pub fn actor_mut(&mut self) -> &mut Actor {
         &mut self.actor
     }
 
-    /// The critics (on the training device).
+    /// The critics.
+    pub fn critic(&self) -> &TwinCritic {
+        &self.critic
+    }
+
+    /// The critics, mutably.
     pub fn critic_mut(&mut self) -> &mut TwinCritic {
         &mut self.critic
     }
@@ -241,11 +248,10 @@ impl Sac {
         &self.target
     }
 
-    /// Makes the acting copy and the targets equal to the actor and the critics (after their
-    /// weights were set from outside, e.g. loaded).
+    /// Makes the targets equal to the critics (after the critics' weights were set from
+    /// outside, e.g. loaded).
     pub fn sync_copies(&mut self) {
-        self.acting_actor = self.actor.valid();
-        self.target = self.critic.valid();
+        self.target = self.critic.clone();
     }
 
     /// The current entropy coefficient α.
@@ -254,20 +260,10 @@ impl Sac {
     }
 
     /// `[rows, action_dim]` standard-normal noise from the agent's RNG.
-    pub(crate) fn noise(&mut self, rows: usize, device: &Device) -> Tensor<2> {
-        let n = rows * self.action_dim;
-        let values: Vec<f32> = (0..n)
+    pub(crate) fn noise(&mut self, rows: usize) -> Vec<f32> {
+        (0..rows * self.action_dim)
             .map(|_| StandardNormal.sample(&mut self.rng))
-            .collect();
-        matrix(values, rows, self.action_dim, device)
-    }
-
-    /// The action box's half-width and centre as `[1, action]` tensors.
-    pub fn bounds(&self, device: &Device) -> (Tensor<2>, Tensor<2>) {
-        (
-            matrix(self.scale.clone(), 1, self.action_dim, device),
-            matrix(self.bias.clone(), 1, self.action_dim, device),
-        )
+            .collect()
     }
 }
 
@@ -280,18 +276,17 @@ impl Agent for Sac {
                 self.obs_dim
             )));
         }
-        let device = plain_device();
         // The deterministic action draws no noise, so evaluations leave the RNG alone.
         let eps = match mode {
-            ActMode::Explore => self.noise(1, &device),
-            ActMode::Deterministic => Tensor::zeros([1, self.action_dim], &device),
+            ActMode::Explore => self.noise(1),
+            ActMode::Deterministic => vec![0.0; self.action_dim],
         };
-        let (scale, bias) = self.bounds(&device);
-        let x = matrix(obs.to_vec(), 1, self.obs_dim, &device);
-        let sample = self.acting_actor.sample(x, eps, &scale, &bias);
-        values(match mode {
-            ActMode::Explore => sample.action,
-            ActMode::Deterministic => sample.mean_action,
+        let pass = &mut self.work.act_pass;
+        self.actor
+            .sample(obs, 1, &eps, &self.scale, &self.bias, pass);
+        Ok(match mode {
+            ActMode::Explore => pass.action.clone(),
+            ActMode::Deterministic => pass.mean_action.clone(),
         })
     }
 

@@ -1,4 +1,5 @@
-//! Adam: the settings of burn's optimizer (PyTorch's defaults), and a scalar Adam.
+//! Adam: the settings of burn's optimizer (PyTorch's defaults), Adam on a flat parameter
+//! vector ([`SliceAdam`], for [`super::DenseMlp`]), and a scalar Adam.
 
 use burn::optim::AdamConfig;
 use serde::{Deserialize, Serialize};
@@ -36,6 +37,60 @@ impl AdamSettings {
     }
 }
 
+/// Adam's moments for a flat parameter vector, stepped in one pass with the arithmetic of
+/// PyTorch's `torch.optim.Adam` (single-tensor path): `m ← β₁ m + (1−β₁) g`,
+/// `v ← β₂ v + (1−β₂) g²`, `θ ← θ − (lr / (1−β₁ᵗ)) · m / (sqrt(v) / sqrt(1−β₂ᵗ) + ε)`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SliceAdam {
+    /// The first moments, one per parameter.
+    pub m: Vec<f32>,
+    /// The second moments, one per parameter.
+    pub v: Vec<f32>,
+    /// Steps taken.
+    pub t: u64,
+}
+
+impl SliceAdam {
+    /// Fresh moments for `len` parameters.
+    pub fn new(len: usize) -> Self {
+        Self {
+            m: vec![0.0; len],
+            v: vec![0.0; len],
+            t: 0,
+        }
+    }
+
+    /// One step on `params` with gradients `grads`.
+    ///
+    /// # Panics
+    /// If `params`, `grads` and the moments differ in length.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32], lr: f64, settings: &AdamSettings) {
+        assert!(
+            params.len() == grads.len() && grads.len() == self.m.len(),
+            "Adam: {} parameters, {} gradients, {} moments",
+            params.len(),
+            grads.len(),
+            self.m.len()
+        );
+        self.t += 1;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let (b1, b2) = (settings.beta1, settings.beta2);
+        let step_size = (lr / (1.0 - f64::from(b1).powi(t))) as f32;
+        let bias_correction2_sqrt = (1.0 - f64::from(b2).powi(t)).sqrt() as f32;
+        let eps = settings.eps;
+        for (((p, g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
+            *m += (g - *m) * (1.0 - b1);
+            *v = *v * b2 + (1.0 - b2) * g * g;
+            *p -= step_size * *m / (v.sqrt() / bias_correction2_sqrt + eps);
+        }
+    }
+}
+
 /// Adam on one scalar (SAC's `log α`), with PyTorch's update arithmetic:
 /// `θ -= lr · m̂ / (sqrt(v̂) + ε)`, `m̂ = m / (1-β₁ᵗ)`, `v̂ = v / (1-β₂ᵗ)`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -65,6 +120,22 @@ impl ScalarAdam {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_first_slice_step_moves_each_parameter_by_lr_towards_its_gradients_sign() {
+        let mut adam = SliceAdam::new(3);
+        let mut params = vec![1.0f32, 2.0, 3.0];
+        adam.step(
+            &mut params,
+            &[0.5, -2.0, 0.0],
+            0.01,
+            &AdamSettings::default(),
+        );
+        assert!((params[0] - 0.99).abs() < 1e-6);
+        assert!((params[1] - 2.01).abs() < 1e-6);
+        assert_eq!(params[2], 3.0);
+        assert_eq!(adam.t, 1);
+    }
 
     #[test]
     fn the_first_scalar_step_moves_by_lr_in_the_gradients_direction() {
