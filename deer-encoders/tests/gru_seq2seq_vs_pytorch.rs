@@ -1,8 +1,9 @@
 //! deer's GRU seq2seq against a PyTorch implementation of the paper's equations
-//! (`scripts/gru_seq2seq_reference.py`), on the same weights and padded batch: the
-//! representation, the predictions, the per-row errors, the loss and every parameter's
-//! gradient, for two configurations (dot attention with ReLU embeddings and mixed teacher
-//! forcing; scaled-dot attention, plain embeddings, always fed its own predictions).
+//! (`scripts/gru_seq2seq_reference.py`), on the same weights and padded batch, for two
+//! configurations (dot attention with ReLU embeddings and mixed teacher forcing;
+//! scaled-dot attention, plain embeddings, always fed its own predictions): the burn
+//! module the encoders run online (representation, predictions), and the flat-buffer path
+//! pretraining runs (also the per-row errors, the loss and every parameter's gradient).
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
@@ -11,6 +12,7 @@ use std::path::{Path, PathBuf};
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::TensorData;
+use deer_encoders::gru_seq2seq::dense::{DenseInput, DenseSeq2Seq, Seq2SeqTape};
 use deer_encoders::gru_seq2seq::{
     Attention, EmbeddingActivation, Seq2Seq, Seq2SeqConfig, Seq2SeqInput,
 };
@@ -137,34 +139,64 @@ fn check_case(case: &str, attention: Attention, activation: EmbeddingActivation)
         &values(predictions.clone()).unwrap(),
         &data.get("predictions").1,
     );
+    // Training runs on the flat-buffer path: the loss, the row errors and the gradients.
+    check_dense(case, &model, &batch, &data);
+}
+
+/// The flat-buffer training path (pretraining's, `DenseSeq2Seq`) on the same weights and
+/// batch: the representation, predictions, row errors, loss and every gradient.
+fn check_dense(case: &str, model: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data) {
+    let dense = DenseSeq2Seq::from_model(model).unwrap();
+    let input = DenseInput::new(batch, &data.get("true_state").1);
+    let mut tape = Seq2SeqTape::default();
+    let squared = dense.forward(&input, &mut tape);
     assert_close(
-        &format!("{case}: row errors"),
-        &model.row_errors(predictions.clone(), &input).unwrap(),
+        &format!("{case} (dense): representation"),
+        &dense.representation(&input, &tape),
+        &data.get("representation").1,
+    );
+    // Past a row's delay the dense path computes nothing (PyTorch's padded steps are
+    // masked out of the loss): compare the real steps, zeros elsewhere.
+    let (shape, mut expected) = data.get("predictions");
+    let (steps, state) = (shape[1], shape[2]);
+    for (b, &d) in batch.delays.iter().enumerate() {
+        expected[(b * steps + d) * state..(b + 1) * steps * state].fill(0.0);
+    }
+    assert_close(
+        &format!("{case} (dense): predictions"),
+        &dense.predictions_by_row(&input, &tape),
+        &expected,
+    );
+    assert_close(
+        &format!("{case} (dense): row errors"),
+        &dense.row_errors(&input, &tape),
         &data.get("row_errors").1,
     );
-    let loss = model.loss(predictions, &input);
+    let values = (batch.delays.iter().sum::<usize>() * STATE) as f64;
     assert_close(
-        &format!("{case}: loss"),
-        &values(loss.clone()).unwrap(),
+        &format!("{case} (dense): loss"),
+        &[(squared / values) as f32],
         &data.get("loss").1,
     );
-    let grads = loss.backward();
-    for (name, layer) in linears(&model) {
+    let mut grads = vec![0.0; dense.params().len()];
+    dense.backward(&input, &mut tape, (1.0 / values) as f32, &mut grads);
+    for (name, _) in linears(model) {
+        let (w, b) = dense.layer_of(&grads, name).unwrap();
         let (shape, expected) = data.get(&format!("grad.{name}.weight"));
-        let ours = values(layer.weight.val().grad(&grads).unwrap()).unwrap();
         assert_close(
-            &format!("{case}: {name}.weight grad"),
-            &ours,
+            &format!("{case} (dense): {name}.weight grad"),
+            w,
             &transpose(&shape, &expected),
         );
-        let bias = layer.bias.as_ref().unwrap().val();
-        let ours = values(bias.grad(&grads).unwrap()).unwrap();
         assert_close(
-            &format!("{case}: {name}.bias grad"),
-            &ours,
+            &format!("{case} (dense): {name}.bias grad"),
+            b,
             &data.get(&format!("grad.{name}.bias")).1,
         );
     }
+    // Back to burn's module: the same parameters.
+    let back = DenseSeq2Seq::from_model(&dense.to_model(&train_device())).unwrap();
+    assert_eq!(back, dense);
 }
 
 #[test]

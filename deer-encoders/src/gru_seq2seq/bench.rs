@@ -7,12 +7,13 @@ use deer_core::{Encoder, Error, InfoState, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::dense::DenseSeq2Seq;
 use super::encoder::{Output, Seq2SeqEncoder};
 use super::model::Seq2SeqConfig;
-use super::pretrain::{SplitBatch, train_step};
+use super::pretrain::{SplitBatch, StepBuffers, train_step};
 use crate::info_state_dataset::Seq2SeqBatch;
-use crate::nn::AdamSettings;
-use crate::nn::tensor::train_device;
+use crate::nn::tensor::plain_device;
+use crate::nn::{AdamSettings, SliceAdam};
 
 /// The shapes of a benchmark: HalfCheetah's (17-d states, 6-d actions), the paper's
 /// recommended `K1 = 256`, `K2 = 64`, delays up to 8, batches of 256.
@@ -76,19 +77,28 @@ pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize)
         .build()
         .map_err(|e| Error::Other(format!("cannot build a {threads}-thread pool: {e}")))?;
     pool.install(|| {
-        let device = train_device();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let config = Seq2SeqConfig {
             hidden: shapes.hidden,
             embedding: shapes.embedding,
             ..Seq2SeqConfig::default()
         };
-        let mut model = config.init(shapes.state, shapes.action, &mut rng, &device);
-        let mut optim = AdamSettings::default().config().init();
+        let model = config.init(shapes.state, shapes.action, &mut rng, &plain_device());
+        let mut model = DenseSeq2Seq::from_model(&model)?;
+        let mut optim = SliceAdam::new(model.params().len());
+        let adam = AdamSettings::default();
+        let mut buffers = StepBuffers::default();
         let batch = random_batch(shapes, &mut rng);
         let mut step = |rng: &mut ChaCha8Rng| -> Result<()> {
-            let split = SplitBatch::new(&batch, &device, 0.5, rng);
-            train_step(&mut model, &mut optim, 1e-3, &split).map(|_| ())
+            let split = SplitBatch::new(&batch, 0.5, rng);
+            let loss = train_step(&mut model, &mut optim, (1e-3, &adam), &split, &mut buffers);
+            if loss.is_finite() {
+                Ok(())
+            } else {
+                Err(Error::Other(format!(
+                    "bench pretrain: the loss became {loss}"
+                )))
+            }
         };
         for _ in 0..5 {
             step(&mut rng)?;

@@ -1,6 +1,7 @@
 //! DEER's GRU seq2seq: the network ([`model`]) and its pretraining on info-state datasets.
 
 pub mod bench;
+pub mod dense;
 pub mod encoder;
 pub mod model;
 pub mod online;

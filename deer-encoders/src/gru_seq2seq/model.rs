@@ -32,7 +32,6 @@ use serde::{Deserialize, Serialize};
 use crate::info_state_dataset::Seq2SeqBatch;
 use crate::nn::gru::GruCell;
 use crate::nn::mlp::init_linear;
-use crate::nn::tensor::values;
 
 /// How the decoder scores the encoder states against its hidden state.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -156,8 +155,6 @@ pub struct Seq2SeqInput {
     pub step_mask: Tensor<2>,
     /// `[B, L + 1]`: 0 over `h_1..h_{d+1}`, a large negative number over padding.
     pub attention_bias: Tensor<2>,
-    /// Each row's delay.
-    pub delays: Vec<usize>,
 }
 
 /// Added to the attention scores of padded steps: their weight after the softmax is 0.
@@ -189,18 +186,12 @@ impl Seq2SeqInput {
             targets: tensor3(targets, s),
             step_mask: tensor2(step_mask, l),
             attention_bias: tensor2(attention_bias, l + 1),
-            delays: batch.delays.clone(),
         }
     }
 
     /// The longest delay `L`.
     pub fn steps(&self) -> usize {
         self.step_mask.dims()[1]
-    }
-
-    /// The real steps of all rows, `Σ d`.
-    pub fn real_steps(&self) -> usize {
-        self.delays.iter().sum()
     }
 }
 
@@ -318,39 +309,5 @@ impl Seq2Seq {
             );
         }
         Tensor::stack(predictions, 1)
-    }
-
-    /// The mean squared error of `predictions` over the real steps (padding excluded), as a
-    /// one-element tensor.
-    pub fn loss(&self, predictions: Tensor<3>, input: &Seq2SeqInput) -> Tensor<1> {
-        let s = predictions.dims()[2];
-        self.squared_error(predictions, input)
-            .div_scalar((input.real_steps().max(1) * s) as f32)
-    }
-
-    /// The sum of squared errors of `predictions` over the real steps, as a one-element
-    /// tensor (the loss of a batch split in parts is the parts' sums over the batch's count).
-    pub fn squared_error(&self, predictions: Tensor<3>, input: &Seq2SeqInput) -> Tensor<1> {
-        let [n, l, _] = predictions.dims();
-        let squared = (predictions - input.targets.clone())
-            .square()
-            .sum_dim(2)
-            .reshape([n, l]);
-        (squared * input.step_mask.clone()).sum()
-    }
-
-    /// Each row's mean squared error over its own real steps (`0` for a row of delay 0).
-    pub fn row_errors(&self, predictions: Tensor<3>, input: &Seq2SeqInput) -> Result<Vec<f32>> {
-        let [n, l, s] = predictions.dims();
-        let squared = (predictions - input.targets.clone())
-            .square()
-            .sum_dim(2)
-            .reshape([n, l]);
-        let per_row = values((squared * input.step_mask.clone()).sum_dim(1))?;
-        Ok(per_row
-            .iter()
-            .zip(&input.delays)
-            .map(|(&e, &d)| if d == 0 { 0.0 } else { e / (d * s) as f32 })
-            .collect())
     }
 }

@@ -191,7 +191,7 @@ impl OnlineSeq2SeqEncoder {
         if dataset.train().is_empty() {
             return Ok(Metrics::new());
         }
-        let (best, summary) = fit(self.model.clone(), &dataset, &self.spec.train, seed)?;
+        let (best, summary) = fit(&self.model, &dataset, &self.spec.train, seed)?;
         self.set_model(best);
         let best_mse = summary
             .epochs

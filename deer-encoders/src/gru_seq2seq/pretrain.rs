@@ -20,9 +20,7 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::optim::{GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use deer_core::metrics::MetricsWriter;
 use deer_core::progress::Progress;
 use deer_core::run_dir::RunDir;
@@ -32,11 +30,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::model::{Seq2Seq, Seq2SeqConfig, Seq2SeqInput};
+use super::dense::{DenseInput, DenseSeq2Seq, Seq2SeqTape};
+use super::model::{Seq2Seq, Seq2SeqConfig};
 use crate::info_state_dataset::{InfoStateDataset, Pair, Seq2SeqBatch};
-use crate::nn::AdamSettings;
 use crate::nn::store;
-use crate::nn::tensor::{plain_device, scalar, train_device};
+use crate::nn::tensor::plain_device;
+use crate::nn::{AdamSettings, SliceAdam};
 
 /// The artifact kind of a pretrained checkpoint.
 pub const ARTIFACT_KIND: &str = "seq2seq";
@@ -341,7 +340,7 @@ impl PretrainSpec {
         let dataset = dataset_pairs;
         RunDir::write_atomic(&dir.join("spec.toml"), self.to_toml()?.as_bytes())?;
         let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
-        let mut trainer = Trainer::new(self, &dataset);
+        let mut trainer = Trainer::new(self, &dataset)?;
         let summary = trainer.run(Some(&mut metrics), progress)?;
         metrics.flush()?;
         let json = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
@@ -356,7 +355,7 @@ impl PretrainSpec {
             .map_err(|e| Error::Other(format!("cannot write the model sizes: {e}")))?;
         let weights = dir.join(MODEL_FILE);
         let tmp = weights.with_extension("partial");
-        store::save(&trainer.best, &tmp)?;
+        store::save(&trainer.best.to_model(&plain_device()), &tmp)?;
         RunDir::write_atomic(&dir.join(MODEL_INFO_FILE), info_toml.as_bytes())?;
         std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
         Ok(summary)
@@ -367,30 +366,35 @@ impl PretrainSpec {
 struct Trainer<'a> {
     settings: &'a PretrainSettings,
     dataset: &'a InfoStateDataset,
-    model: Seq2Seq,
-    best: Seq2Seq,
+    model: DenseSeq2Seq,
+    best: DenseSeq2Seq,
     rng: ChaCha8Rng,
     validation: Vec<Pair>,
 }
 
 impl<'a> Trainer<'a> {
     /// A trainer of a fresh network initialised from `spec.seed`.
-    fn new(spec: &'a PretrainSpec, dataset: &'a InfoStateDataset) -> Self {
+    fn new(spec: &'a PretrainSpec, dataset: &'a InfoStateDataset) -> Result<Self> {
         let data = dataset.trajectories();
         let model = spec.model.init(
             data.obs_dim(),
             data.action_dim(),
             &mut ChaCha8Rng::seed_from_u64(deer_core::rng::derive_seed(spec.seed, "init")),
-            &train_device(),
+            &plain_device(),
         );
-        Self::from_model(&spec.train, dataset, model, spec.seed)
+        Ok(Self::from_model(
+            &spec.train,
+            dataset,
+            DenseSeq2Seq::from_model(&model)?,
+            spec.seed,
+        ))
     }
 
-    /// A trainer continuing `model` (on the training device), its draws seeded by `seed`.
+    /// A trainer continuing `model`, its draws seeded by `seed`.
     fn from_model(
         settings: &'a PretrainSettings,
         dataset: &'a InfoStateDataset,
-        model: Seq2Seq,
+        model: DenseSeq2Seq,
         seed: u64,
     ) -> Self {
         let seed = |name| deer_core::rng::derive_seed(seed, name);
@@ -424,7 +428,8 @@ impl<'a> Trainer<'a> {
             t.batches_per_epoch
         };
         let bar = Progress::counting((batches * t.epochs) as u64, progress, "batches");
-        let mut optim = t.adam.config().init();
+        let mut optim = SliceAdam::new(self.model.params().len());
+        let mut buffers = StepBuffers::default();
         let start = std::time::Instant::now();
         let (mut epochs, mut best_epoch, mut best_mse) = (Vec::new(), 0, f64::INFINITY);
         let mut trained = 0usize;
@@ -440,11 +445,16 @@ impl<'a> Trainer<'a> {
                 let pairs: Vec<Pair> = order.drain(order.len() - take..).collect();
                 let batch = SplitBatch::new(
                     &self.dataset.batch(&pairs),
-                    &train_device(),
                     t.true_state_probability,
                     &mut self.rng,
                 );
-                let value = train_step(&mut self.model, &mut optim, t.lr, &batch)?;
+                let value = train_step(
+                    &mut self.model,
+                    &mut optim,
+                    (t.lr, &t.adam),
+                    &batch,
+                    &mut buffers,
+                );
                 if !value.is_finite() {
                     return Err(Error::Other(format!(
                         "the pretraining loss became {value} at epoch {epoch}, batch {}; \
@@ -511,19 +521,19 @@ impl<'a> Trainer<'a> {
         } else {
             &self.validation
         };
-        let device = plain_device();
-        let model = self.model.valid();
         let d = self.dataset.max_delay();
         let (mut sum, mut count) = (vec![0.0f64; d], vec![0usize; d]);
+        let mut tape = Seq2SeqTape::default();
         for chunk in pairs.chunks(self.settings.batch_size.max(1)) {
-            let input = Seq2SeqInput::new(&self.dataset.batch(chunk), &device);
-            let none = Tensor::zeros([chunk.len(), input.steps()], &device);
-            let encoded = model.encode(&input);
-            let predictions = model.decode(&encoded, &input, &none);
-            for (e, &delay) in model
-                .row_errors(predictions, &input)?
+            let batch = self.dataset.batch(chunk);
+            let steps = batch.delays.iter().copied().max().unwrap_or(0);
+            let input = DenseInput::new(&batch, &vec![0.0; chunk.len() * steps]);
+            self.model.forward(&input, &mut tape);
+            for (e, &delay) in self
+                .model
+                .row_errors(&input, &tape)
                 .iter()
-                .zip(&input.delays)
+                .zip(input.delays())
             {
                 sum[delay - 1] += f64::from(*e) * delay as f64;
                 count[delay - 1] += delay;
@@ -539,18 +549,20 @@ impl<'a> Trainer<'a> {
     }
 }
 
-/// Trains `model` (on the training device) further on `dataset` with `settings`, draws
-/// seeded by `seed`, without output; returns the epoch with the lowest validation MSE's
-/// network and the summary.
+/// Trains `model` further on `dataset` with `settings`, draws seeded by `seed`, without
+/// output; returns the epoch with the lowest validation MSE's network (on `model`'s
+/// device) and the summary.
 pub fn fit(
-    model: Seq2Seq,
+    model: &Seq2Seq,
     dataset: &InfoStateDataset,
     settings: &PretrainSettings,
     seed: u64,
 ) -> Result<(Seq2Seq, PretrainSummary)> {
-    let mut trainer = Trainer::from_model(settings, dataset, model, seed);
+    let device = model.state_embedding.weight.val().device();
+    let mut trainer =
+        Trainer::from_model(settings, dataset, DenseSeq2Seq::from_model(model)?, seed);
     let summary = trainer.run(None, false)?;
-    Ok((trainer.best, summary))
+    Ok((trainer.best.to_model(&device), summary))
 }
 
 /// A training batch as two halves (the second empty for a single pair), each with its
@@ -558,17 +570,17 @@ pub fn fit(
 /// parallel tasks. The split does not depend on the thread count, so neither do the
 /// numbers.
 pub struct SplitBatch {
-    halves: Vec<(Seq2SeqInput, Tensor<2>)>,
+    halves: Vec<DenseInput>,
     /// `Σ d · S` over the whole batch: the loss's denominator.
     values: usize,
 }
 
 impl SplitBatch {
-    /// `batch` on `device`, its teacher-forcing draws (1 = feed the true previous state,
-    /// with probability `true_state_probability`) drawn from `rng`, first half first.
+    /// `batch` with its teacher-forcing draws (1 = feed the true previous state, with
+    /// probability `true_state_probability`) drawn from `rng`, first half first, each
+    /// half's `[rows, its longest delay]` row-major.
     pub fn new<R: Rng + ?Sized>(
         batch: &Seq2SeqBatch,
-        device: &Device,
         true_state_probability: f64,
         rng: &mut R,
     ) -> Self {
@@ -578,13 +590,12 @@ impl SplitBatch {
             .into_iter()
             .filter(|rows| !rows.is_empty())
             .map(|rows| {
-                let input = Seq2SeqInput::new(&batch.rows(rows), device);
-                let (rows, steps) = (input.delays.len(), input.steps());
-                let draws: Vec<f32> = (0..rows * steps)
+                let half = batch.rows(rows);
+                let steps = half.delays.iter().copied().max().unwrap_or(0);
+                let draws: Vec<f32> = (0..half.len() * steps)
                     .map(|_| f32::from(u8::from(rng.random_bool(true_state_probability))))
                     .collect();
-                let feed = Tensor::from_data(TensorData::new(draws, [rows, steps]), device);
-                (input, feed)
+                DenseInput::new(&half, &draws)
             })
             .collect();
         Self {
@@ -594,47 +605,59 @@ impl SplitBatch {
     }
 }
 
-/// One half's share of the loss and its gradients, on a fork of the model (its own
-/// autodiff graph, so the halves' backward passes do not merge).
-fn half_gradients(
-    model: &Seq2Seq,
-    input: &Seq2SeqInput,
-    feed: &Tensor<2>,
-    values: usize,
-) -> Result<(GradientsParams, f64)> {
-    let model = model.clone().fork(&input.states.device());
-    let encoded = model.encode(input);
-    let predictions = model.decode(&encoded, input, feed);
-    let loss = model
-        .squared_error(predictions, input)
-        .div_scalar(values.max(1) as f32);
-    let value = f64::from(scalar(loss.clone())?);
-    Ok((GradientsParams::from_grads(loss.backward(), &model), value))
+/// The buffers of [`train_step`], one tape and gradient vector per half, kept between steps.
+#[derive(Clone, Debug, Default)]
+pub struct StepBuffers {
+    tapes: [Seq2SeqTape; 2],
+    grads: [Vec<f32>; 2],
 }
 
-/// One Adam step of `model` on `batch`; returns the loss before the step.
-pub fn train_step(
-    model: &mut Seq2Seq,
-    optim: &mut ModuleOptimizer,
-    lr: f64,
-    batch: &SplitBatch,
-) -> Result<f64> {
-    let run = |k: usize| -> Option<Result<(GradientsParams, f64)>> {
-        batch
-            .halves
-            .get(k)
-            .map(|(input, feed)| half_gradients(model, input, feed, batch.values))
-    };
-    let (first, second) = rayon::join(|| run(0), || run(1));
-    let mut accumulator = GradientsAccumulator::<Seq2Seq>::new();
-    let mut value = 0.0;
-    for half in [first, second].into_iter().flatten() {
-        let (grads, loss) = half?;
-        accumulator.accumulate(model, grads);
-        value += loss;
+impl StepBuffers {
+    /// The gradients of the last [`gradients`] call (the layout of
+    /// [`DenseSeq2Seq::params`]).
+    pub fn gradients(&self) -> &[f32] {
+        &self.grads[0]
     }
-    *model = optim.step(lr, model.clone(), accumulator.grads());
-    Ok(value)
+}
+
+/// The loss on `batch` and its gradients (the halves' as parallel tasks, then summed, into
+/// `buffers`), without stepping.
+pub fn gradients(model: &DenseSeq2Seq, batch: &SplitBatch, buffers: &mut StepBuffers) -> f64 {
+    let scale = 1.0 / batch.values.max(1) as f64;
+    let [t0, t1] = &mut buffers.tapes;
+    let [g0, g1] = &mut buffers.grads;
+    let half = |k: usize, tape: &mut Seq2SeqTape, grads: &mut Vec<f32>| -> Option<f64> {
+        let input = batch.halves.get(k)?;
+        grads.resize(model.params().len(), 0.0);
+        let squared = model.forward(input, tape);
+        model.backward(input, tape, scale as f32, grads);
+        Some(squared * scale)
+    };
+    let (first, second) = rayon::join(|| half(0, t0, g0), || half(1, t1, g1));
+    if first.is_none() {
+        g0.clear();
+        g0.resize(model.params().len(), 0.0);
+    }
+    if second.is_some() {
+        for (a, b) in g0.iter_mut().zip(g1.iter()) {
+            *a += b;
+        }
+    }
+    first.unwrap_or(0.0) + second.unwrap_or(0.0)
+}
+
+/// One Adam step (learning rate and settings `adam`) of `model` on `batch`; returns the
+/// loss before the step.
+pub fn train_step(
+    model: &mut DenseSeq2Seq,
+    optim: &mut SliceAdam,
+    adam: (f64, &AdamSettings),
+    batch: &SplitBatch,
+    buffers: &mut StepBuffers,
+) -> f64 {
+    let value = gradients(model, batch, buffers);
+    optim.step(model.params_mut(), buffers.gradients(), adam.0, adam.1);
+    value
 }
 
 fn log_epoch(metrics: &mut MetricsWriter, result: &EpochResult) -> Result<()> {
@@ -652,19 +675,17 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
-    use crate::nn::tensor::values;
-    use burn::optim::SgdConfig;
 
     #[test]
-    fn a_step_on_a_split_batch_equals_one_on_the_whole_batch() {
-        let device = train_device();
+    fn the_gradients_of_a_split_batch_equal_those_of_the_whole_batch() {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let config = Seq2SeqConfig {
             hidden: 6,
             embedding: 4,
             ..Seq2SeqConfig::default()
         };
-        let model = config.init(2, 1, &mut rng, &device);
+        let model =
+            DenseSeq2Seq::from_model(&config.init(2, 1, &mut rng, &plain_device())).unwrap();
         let shapes = crate::gru_seq2seq::bench::PretrainShapes {
             state: 2,
             action: 1,
@@ -674,53 +695,47 @@ mod tests {
             batch: 5,
         };
         let batch = crate::gru_seq2seq::bench::random_batch(shapes, &mut rng);
-        let (n, d) = (shapes.batch, shapes.max_delay);
-        let split = SplitBatch::new(&batch, &device, 0.5, &mut ChaCha8Rng::seed_from_u64(9));
+        let split = SplitBatch::new(&batch, 0.5, &mut ChaCha8Rng::seed_from_u64(9));
         // The same draws for the whole batch: each half's rows, zero-padded to the longest.
-        let mut feed = vec![0.0; n * d];
+        let steps = batch.delays.iter().copied().max().unwrap();
+        let mut feed = vec![0.0; batch.len() * steps];
         let mut row = 0;
-        for (input, half_feed) in &split.halves {
-            let steps = input.steps();
-            for (r, chunk) in values(half_feed.clone()).unwrap().chunks(steps).enumerate() {
-                feed[(row + r) * d..(row + r) * d + steps].copy_from_slice(chunk);
+        for half in &split.halves {
+            for b in 0..half.rows() {
+                for i in 0..half.steps() {
+                    feed[(row + b) * steps + i] = half.feed_at(i, b);
+                }
             }
-            row += input.delays.len();
+            row += half.rows();
         }
-        let whole = Seq2SeqInput::new(&batch, &device);
-        let feed = Tensor::from_data(TensorData::new(feed, [n, d]), &device);
-        // Plain SGD, so the weights after a step differ exactly as the gradients do.
-        let mut by_whole = model.clone();
-        let loss = by_whole.loss(
-            by_whole.decode(&by_whole.encode(&whole), &whole, &feed),
-            &whole,
-        );
-        let whole_value = f64::from(scalar(loss.clone()).unwrap());
-        let grads = GradientsParams::from_grads(loss.backward(), &by_whole);
-        by_whole = SgdConfig::new().init().step(0.5, by_whole, grads);
-        let mut by_halves = model;
-        let split_value =
-            train_step(&mut by_halves, &mut SgdConfig::new().init(), 0.5, &split).unwrap();
+        let whole = DenseInput::new(&batch, &feed);
+        let mut tape = Seq2SeqTape::default();
+        let values = (batch.delays.iter().sum::<usize>() * 2) as f64;
+        let whole_value = model.forward(&whole, &mut tape) / values;
+        let mut whole_grads = vec![0.0; model.params().len()];
+        model.backward(&whole, &mut tape, (1.0 / values) as f32, &mut whole_grads);
+
+        let mut buffers = StepBuffers::default();
+        let split_value = gradients(&model, &split, &mut buffers);
         assert!(
             (whole_value - split_value).abs() < 1e-6,
             "{whole_value} vs {split_value}"
         );
-        let weights = |m: &Seq2Seq| {
-            [
-                &m.encoder_gru.hidden,
-                &m.decoder_gru.input,
-                &m.output,
-                &m.state_embedding,
-            ]
-            .iter()
-            .flat_map(|l| values(l.weight.val()).unwrap())
-            .collect::<Vec<f32>>()
-        };
-        for (x, y) in weights(&by_whole).iter().zip(weights(&by_halves)) {
+        assert!(whole_grads.iter().any(|g| *g != 0.0));
+        for (x, y) in whole_grads.iter().zip(buffers.gradients()) {
             assert!((x - y).abs() < 1e-6, "{x} vs {y}");
         }
-        assert_ne!(
-            weights(&by_whole),
-            weights(&config.init(2, 1, &mut ChaCha8Rng::seed_from_u64(4), &device))
+        // A step moves the weights.
+        let mut stepped = model.clone();
+        let adam = AdamSettings::default();
+        let mut optim = SliceAdam::new(model.params().len());
+        train_step(
+            &mut stepped,
+            &mut optim,
+            (1e-3, &adam),
+            &split,
+            &mut buffers,
         );
+        assert_ne!(stepped, model);
     }
 }

@@ -1,5 +1,6 @@
 //! The NN blocks shared by encoders and agents, on burn's `flex` CPU backend.
 //!
+//! * [`activation`]: `exp`, `sigmoid` and `tanh` in plain arithmetic, which vectorise.
 //! * [`dense`]: the same perceptron on flat `f32` buffers with a hand-written backward
 //!   pass and no per-step allocation, for hot loops (SAC's update); [`matmul`] under it.
 //! * [`gru`]: a GRU cell with PyTorch's `nn.GRU` arithmetic and initialisation.
@@ -9,6 +10,7 @@
 //! * [`store`]: safetensors save/load of a module, in PyTorch's layout.
 //! * [`tensor`]: conversions between `Vec<f32>` and tensors, and the devices.
 
+pub mod activation;
 pub mod adam;
 pub mod dense;
 pub mod gru;
