@@ -3,6 +3,7 @@
 //! loop of every experiment).
 
 use deer_core::Result;
+use deer_encoders::nn::activation::{exp, tanh};
 use deer_encoders::nn::dense::{from_pytorch, to_pytorch};
 use deer_encoders::nn::{DenseMlp, MlpConfig, Tape};
 use rand::Rng;
@@ -190,13 +191,15 @@ impl Actor {
             let mut log_prob = 0.0;
             for j in 0..a {
                 let k = r * a + j;
-                let l = raw[j].tanh();
+                let l = tanh(raw[j]);
                 let log_std = (l + 1.0) * half_range + LOG_STD_MIN;
-                let std = log_std.exp();
+                let std = exp(log_std);
                 let x = mean[j] + std * eps[k];
-                let y = x.tanh();
+                let y = tanh(x);
                 let d = x - mean[j];
-                let normal = -(d * d) / (2.0 * (std * std)) - std.ln() - LOG_SQRT_2PI;
+                // log σ where PyTorch takes `scale.log()` of σ = exp(log σ): the same to
+                // an ulp, and one logarithm fewer.
+                let normal = -(d * d) / (2.0 * (std * std)) - log_std - LOG_SQRT_2PI;
                 let correction = (scale[j] * (1.0 - y * y) + 1e-6).ln();
                 log_prob += normal - correction;
                 pass.x[k] = x;
@@ -204,7 +207,7 @@ impl Actor {
                 pass.std[k] = std;
                 pass.log_std_tanh[k] = l;
                 pass.action[k] = y * scale[j] + bias[j];
-                pass.mean_action[k] = mean[j].tanh() * scale[j] + bias[j];
+                pass.mean_action[k] = tanh(mean[j]) * scale[j] + bias[j];
             }
             pass.log_prob[r] = log_prob;
         }

@@ -39,7 +39,8 @@ impl AdamSettings {
 
 /// Adam's moments for a flat parameter vector, stepped in one pass with the arithmetic of
 /// PyTorch's `torch.optim.Adam` (single-tensor path): `m ← β₁ m + (1−β₁) g`,
-/// `v ← β₂ v + (1−β₂) g²`, `θ ← θ − (lr / (1−β₁ᵗ)) · m / (sqrt(v) / sqrt(1−β₂ᵗ) + ε)`.
+/// `v ← β₂ v + (1−β₂) g²`, `θ ← θ − (lr / (1−β₁ᵗ)) · m / (sqrt(v) / sqrt(1−β₂ᵗ) + ε)`,
+/// except that moments below `f32::MIN_POSITIVE` (subnormal) are flushed to 0.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SliceAdam {
     /// The first moments, one per parameter.
@@ -76,7 +77,9 @@ impl SliceAdam {
         let t = i32::try_from(self.t).unwrap_or(i32::MAX);
         let (b1, b2) = (settings.beta1, settings.beta2);
         let step_size = (lr / (1.0 - f64::from(b1).powi(t))) as f32;
-        let bias_correction2_sqrt = (1.0 - f64::from(b2).powi(t)).sqrt() as f32;
+        // sqrt(v) / sqrt(1−β₂ᵗ) as a product with the reciprocal: one division per
+        // parameter instead of two (within an ulp of PyTorch's quotient).
+        let inv_bias_correction2_sqrt = (1.0 / (1.0 - f64::from(b2).powi(t)).sqrt()) as f32;
         let eps = settings.eps;
         for (((p, g), m), v) in params
             .iter_mut()
@@ -84,9 +87,22 @@ impl SliceAdam {
             .zip(&mut self.m)
             .zip(&mut self.v)
         {
-            *m += (g - *m) * (1.0 - b1);
-            *v = *v * b2 + (1.0 - b2) * g * g;
-            *p -= step_size * *m / (v.sqrt() / bias_correction2_sqrt + eps);
+            // Moments that decay below the smallest normal f32 (a parameter whose gradient
+            // stays 0, e.g. into a dead ReLU) are flushed to 0: subnormal arithmetic is
+            // ~100x slower on x86 and made Adam a third of a training update.
+            let m_next = *m + (g - *m) * (1.0 - b1);
+            let v_next = *v * b2 + (1.0 - b2) * g * g;
+            *m = if m_next.abs() < f32::MIN_POSITIVE {
+                0.0
+            } else {
+                m_next
+            };
+            *v = if v_next < f32::MIN_POSITIVE {
+                0.0
+            } else {
+                v_next
+            };
+            *p -= step_size * *m / (v.sqrt() * inv_bias_correction2_sqrt + eps);
         }
     }
 }
