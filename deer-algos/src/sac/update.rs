@@ -1,6 +1,6 @@
 //! One SAC update: critics, then (every `policy_frequency` updates) actor and α, then targets.
 //!
-//! Everything runs on flat buffers kept in a [`Workspace`] (no allocation once warm), and
+//! Everything runs on flat buffers kept in a `Workspace` (no allocation once warm), and
 //! independent work runs as parallel tasks: the two target critics, the two critics' steps,
 //! and the two critics' action gradients in the actor step.
 
