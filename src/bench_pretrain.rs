@@ -1,6 +1,6 @@
 //! `deer bench pretrain`: a seq2seq training step, deer against PyTorch, 1 and 2 threads.
 
-use crate::encoders::gru_seq2seq::bench::{PretrainShapes, encode_micros, train_step_micros};
+use crate::encoders::gru_model::bench::{PretrainShapes, encode_micros, train_step_micros};
 use crate::torch_reference::{flags, median_micros};
 use crate::{Error, Result};
 

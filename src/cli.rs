@@ -459,7 +459,7 @@ fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result
 /// Pretrains the seq2seq `spec_path` describes and prints where the checkpoint is, with
 /// the validation MSE by delay of the kept epoch.
 fn pretrain(spec_path: &Path, out_dir: &Path, quiet: bool) -> crate::Result<()> {
-    let spec = crate::encoders::gru_seq2seq::pretrain::PretrainSpec::from_file(spec_path)?;
+    let spec = crate::encoders::pretrain::PretrainSpec::from_file(spec_path)?;
     let outcome = spec
         .run(out_dir, &crate::ArtifactStore::from_env(), !quiet)
         .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
@@ -657,13 +657,13 @@ fn check(path: &Path) -> crate::Result<()> {
             ]);
         }
         "pretrain" => {
-            let spec = crate::encoders::gru_seq2seq::pretrain::PretrainSpec::from_file(path)?;
+            let spec = crate::encoders::pretrain::PretrainSpec::from_file(path)?;
             return print_lines([
                 format!("ok: {origin}"),
                 format!(
-                    "  pretraining spec: K1 {}, K2 {}, delays 1..{}, output folder name {}",
-                    spec.model.hidden,
-                    spec.model.embedding,
+                    "  pretraining spec: model `{}` ({}), delays 1..{}, output folder name {}",
+                    spec.model.0.typetag_name(),
+                    spec.model.0.label(),
                     spec.max_delay,
                     spec.name()
                 ),

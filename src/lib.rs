@@ -2,8 +2,9 @@
 //!
 //! This crate gathers the workspace: the core API at its root (from `deer-core`:
 //! [`Env`], [`DelayModel`], [`DelayedEnv`], [`Encoder`], [`Agent`], [`RunSpec`], ...),
-//! the built-in plugins in [`envs`], [`encoders`] and [`algos`], and the `deer` command
-//! line in [`cli`], which a plugin crate can reuse as its own binary.
+//! the built-in plugins in [`envs`], [`encoders`] and [`algos`], the network toolkit in
+//! [`nn`] (burn re-exported as [`nn::burn`]: a plugin needs no burn of its own), and the
+//! `deer` command line in [`cli`], which a plugin crate can reuse as its own binary.
 
 mod bench_pretrain;
 mod bench_sac;
@@ -18,6 +19,7 @@ pub use deer_algos as algos;
 pub use deer_core::*;
 pub use deer_encoders as encoders;
 pub use deer_envs as envs;
+pub use deer_nn as nn;
 
 /// The embedded default run spec: what `deer run` runs without an argument (DEER).
 pub const DEFAULT_SPEC: &str = include_str!("../configs/default.toml");

@@ -6,11 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
-use deer_algos::sac::networks::NamedTensor;
 use deer_algos::sac::update::{Noise, actor_gradient, critic_gradients, update_on};
 use deer_algos::{Sac, SacSpec};
 use deer_core::replay::Batch;
 use deer_core::{AgentContext, BoxSpace};
+use deer_nn::weights::NamedTensor;
 use safetensors::SafeTensors;
 
 const OBS: usize = 5;

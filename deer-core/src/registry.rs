@@ -18,19 +18,30 @@ pub enum PluginKind {
     Encoder,
     /// An agent ([`crate::spec::AgentSpec`]).
     Agent,
+    /// A seq2seq model of information states, which `deer pretrain` trains and the
+    /// seq2seq encoders run (the `[model]` table of a pretraining spec; its trait is
+    /// deer-encoders' `Seq2SeqModelSpec`).
+    Model,
 }
 
 impl PluginKind {
-    /// Every kind, in the order of a run's data flow.
-    pub const ALL: [PluginKind; 4] = [Self::Env, Self::Delay, Self::Encoder, Self::Agent];
+    /// Every kind, in the order of a run's data flow, then the encoders' models.
+    pub const ALL: [PluginKind; 5] = [
+        Self::Env,
+        Self::Delay,
+        Self::Encoder,
+        Self::Agent,
+        Self::Model,
+    ];
 
-    /// The kind's name, as in spec tables (`env`, `delay`, `encoder`, `agent`).
+    /// The kind's name, as in spec tables (`env`, `delay`, `encoder`, `agent`, `model`).
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Env => "env",
             Self::Delay => "delay",
             Self::Encoder => "encoder",
             Self::Agent => "agent",
+            Self::Model => "model",
         }
     }
 }

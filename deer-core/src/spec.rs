@@ -120,7 +120,8 @@ pub trait AgentSpec: Debug + Send + Sync {
 }
 
 /// Checks that every plugin in the registry also deserializes through typetag under the
-/// same name (and so was linked in); returns the names that do not.
+/// same name (and so was linked in); returns the names that do not. Models are checked by
+/// deer-encoders (`seq2seq_model::check_registry`), which defines their trait.
 pub fn check_registry() -> std::result::Result<(), Vec<String>> {
     let missing: Vec<String> = registry::plugins()
         .into_iter()
@@ -131,6 +132,7 @@ pub fn check_registry() -> std::result::Result<(), Vec<String>> {
                 PluginKind::Delay => serde_json::from_value::<Box<dyn DelaySpec>>(probe).err(),
                 PluginKind::Encoder => serde_json::from_value::<Box<dyn EncoderSpec>>(probe).err(),
                 PluginKind::Agent => serde_json::from_value::<Box<dyn AgentSpec>>(probe).err(),
+                PluginKind::Model => None,
             };
             err.is_some_and(|e| e.to_string().contains("unknown variant"))
         })

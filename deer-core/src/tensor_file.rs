@@ -81,6 +81,20 @@ impl TensorFile {
     /// Reads `path`, which must carry `format = <format>` metadata; `kind` ("a replay
     /// buffer", "a trajectory dataset") names what was expected in errors.
     pub fn read(path: &Path, format: &str, kind: &str) -> Result<Self> {
+        let file = Self::open(path, kind)?;
+        if file.metadata.get("format").map(String::as_str) != Some(format) {
+            let found = file
+                .metadata
+                .get("format")
+                .map_or_else(|| "none".to_string(), |f| format!("`{f}`"));
+            return Err(file.corrupt(&format!("format {found}, expected `{format}`")));
+        }
+        Ok(file)
+    }
+
+    /// Reads `path` whatever its `format` metadata (a file another program wrote, e.g. a
+    /// PyTorch `state_dict`); the caller checks [`TensorFile::metadata`] as it needs.
+    pub fn open(path: &Path, kind: &str) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         let mut file = Self {
             path: path.to_path_buf(),
@@ -96,13 +110,6 @@ impl TensorFile {
             .unwrap_or_default()
             .into_iter()
             .collect();
-        if file.metadata.get("format").map(String::as_str) != Some(format) {
-            let found = file
-                .metadata
-                .get("format")
-                .map_or_else(|| "none".to_string(), |f| format!("`{f}`"));
-            return Err(file.corrupt(&format!("format {found}, expected `{format}`")));
-        }
         Ok(file)
     }
 

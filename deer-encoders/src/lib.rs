@@ -1,13 +1,29 @@
-//! deer's encoders of information states, each an [`deer_core::EncoderSpec`] plugin.
+//! deer's encoders of information states, each an [`deer_core::EncoderSpec`] plugin, and
+//! the seq2seq models they run.
 //!
-//! * `augmented`: the augmented state of SACAS (received state + zero-padded action slots).
+//! * `augmented` ([`augmented`]): the augmented state of SACAS (received state +
+//!   zero-padded action slots).
+//! * `gru_seq2seq` and `predicted_state` ([`pretrained_encoder`]): DEER's and DOLPS's
+//!   encoders over a pretrained seq2seq, frozen.
+//! * `online_seq2seq` ([`online_seq2seq`]): online-DEER, refit on the agent's own
+//!   interaction.
 //!
-//! The GRU seq2seq of DEER, the decoder-prediction encoder of DOLPS, info-state datasets,
-//! pretraining and the shared NN blocks land here too.
+//! The models: [`seq2seq_model`] (the [`Seq2SeqModel`] trait and its `[model]` plugins),
+//! [`gru_model`] (the built-in `gru`), [`pretrain`] (`deer pretrain`, for any model), and
+//! [`info_state_dataset`] (the supervised pairs). The networks themselves are in
+//! `deer-nn`.
 
 pub mod augmented;
-pub mod gru_seq2seq;
+pub mod gru_model;
 pub mod info_state_dataset;
-pub mod nn;
+pub mod online_seq2seq;
+pub mod pretrain;
+pub mod pretrained_encoder;
+pub mod seq2seq_model;
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};
+pub use online_seq2seq::OnlineSeq2SeqSpec;
+pub use pretrained_encoder::{
+    GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
+};
+pub use seq2seq_model::{ModelSpec, Seq2SeqModel, Seq2SeqModelSpec};

@@ -13,12 +13,12 @@ use std::path::Path;
 use deer_core::replay::ReplayBuffer;
 use deer_core::tensor_file::{self, Column, TensorFile};
 use deer_core::{Error, Result};
-use deer_encoders::nn::{ScalarAdam, SliceAdam};
+use deer_nn::weights::NamedTensor;
+use deer_nn::{ScalarAdam, SliceAdam};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::Sac;
-use super::networks::NamedTensor;
 
 /// What `sac_state.json` holds.
 #[derive(Serialize, Deserialize)]
@@ -80,12 +80,7 @@ pub(super) fn save(sac: &Sac, dir: &Path) -> Result<()> {
 
 /// Writes named arrays as a safetensors file (in PyTorch's layout).
 fn write_weights(path: &Path, tensors: &[NamedTensor]) -> Result<()> {
-    let columns: Vec<Column> = tensors
-        .iter()
-        .map(|t| Column::f32(&t.name, t.shape.clone(), &t.values))
-        .collect();
-    let metadata = BTreeMap::from([("format".to_string(), WEIGHTS_FORMAT.to_string())]);
-    tensor_file::write(path, &columns, &metadata)
+    deer_nn::weights::save(path, tensors, WEIGHTS_FORMAT)
 }
 
 /// Restores what [`save`] wrote into `sac`, which was built from the same spec and sizes.

@@ -16,7 +16,7 @@ use std::path::Path;
 use deer_core::agent::{ActMode, Agent, AgentContext, Metrics, Transition};
 use deer_core::replay::{Batch, ReplayBuffer};
 use deer_core::{AgentSpec, Error, InfoState, Result};
-use deer_encoders::nn::{AdamSettings, ScalarAdam, SliceAdam};
+use deer_nn::{AdamSettings, ScalarAdam, SliceAdam};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -187,7 +187,7 @@ impl Sac {
         let actor = Actor::new(obs_dim, action_dim, &spec.hidden, &mut rng);
         let critic = TwinCritic::new(obs_dim, action_dim, &spec.hidden, &mut rng);
         let target = critic.clone();
-        let adam = |net: &deer_encoders::nn::DenseMlp| SliceAdam::new(net.params().len());
+        let adam = |net: &deer_nn::DenseMlp| SliceAdam::new(net.params().len());
         let scale = space
             .low()
             .iter()

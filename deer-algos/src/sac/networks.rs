@@ -3,9 +3,11 @@
 //! loop of every experiment).
 
 use deer_core::Result;
-use deer_encoders::nn::activation::{exp, tanh};
-use deer_encoders::nn::dense::{from_pytorch, to_pytorch};
-use deer_encoders::nn::{DenseMlp, MlpConfig, Tape};
+use deer_nn::activation::{exp, tanh};
+use deer_nn::weights::{
+    NamedTensor, ReadNamed, from_pytorch, named_linear, read_linear, to_pytorch,
+};
+use deer_nn::{DenseMlp, MlpConfig, Tape};
 use rand::Rng;
 
 /// `log σ` is squashed into `[LOG_STD_MIN, LOG_STD_MAX]` (CleanRL: -5 and 2).
@@ -16,40 +18,15 @@ pub const LOG_STD_MAX: f32 = 2.0;
 /// `log √(2π)`, the Gaussian's normalising term (as PyTorch's `Normal.log_prob`).
 const LOG_SQRT_2PI: f32 = 0.918_938_5;
 
-/// One named array of a network in PyTorch's layout (linear weights `[out, in]`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct NamedTensor {
-    /// The parameter's name, as PyTorch's `state_dict` key (e.g. `trunk.layers.0.weight`).
-    pub name: String,
-    /// Its shape.
-    pub shape: Vec<usize>,
-    /// Its values, row-major.
-    pub values: Vec<f32>,
-}
-
-/// Reads a named array of a given shape, for [`Actor::set_named`] and
-/// [`TwinCritic::set_named`].
-pub type ReadNamed<'a> = dyn FnMut(&str, &[usize]) -> Result<Vec<f32>> + 'a;
-
 /// The named arrays of `net`'s layers `layers` (all but a split head), under `prefix`, of
 /// `flat` (its parameters or a vector in their layout).
 fn named_layers(net: &DenseMlp, flat: &[f32], prefix: &str, layers: usize) -> Vec<NamedTensor> {
-    let mut out = Vec::with_capacity(2 * layers);
-    for i in 0..layers {
-        let (fan_in, fan_out) = (net.sizes()[i], net.sizes()[i + 1]);
-        let (w, b) = net.layer_of(flat, i);
-        out.push(NamedTensor {
-            name: format!("{prefix}.layers.{i}.weight"),
-            shape: vec![fan_out, fan_in],
-            values: to_pytorch(w, fan_in, fan_out, 0..fan_out),
-        });
-        out.push(NamedTensor {
-            name: format!("{prefix}.layers.{i}.bias"),
-            shape: vec![fan_out],
-            values: b.to_vec(),
-        });
-    }
-    out
+    (0..layers)
+        .flat_map(|i| {
+            let (w, b) = net.layer_of(flat, i);
+            named_linear(&format!("{prefix}.layers.{i}"), w, b, net.sizes()[i])
+        })
+        .collect()
 }
 
 /// Sets `net`'s layers `layers` from the arrays `read` gives for their names under `prefix`.
@@ -60,12 +37,9 @@ fn set_named_layers(
     read: &mut ReadNamed<'_>,
 ) -> Result<()> {
     for i in 0..layers {
-        let (fan_in, fan_out) = (net.sizes()[i], net.sizes()[i + 1]);
-        let w = read(&format!("{prefix}.layers.{i}.weight"), &[fan_out, fan_in])?;
-        let b = read(&format!("{prefix}.layers.{i}.bias"), &[fan_out])?;
+        let fan_in = net.sizes()[i];
         let (weight, bias) = net.layer_mut(i);
-        from_pytorch(&w, weight, fan_in, fan_out, 0..fan_out);
-        bias.copy_from_slice(&b);
+        read_linear(&format!("{prefix}.layers.{i}"), weight, bias, fan_in, read)?;
     }
     Ok(())
 }

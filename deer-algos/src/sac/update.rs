@@ -7,7 +7,7 @@
 use deer_core::agent::Metrics;
 use deer_core::replay::Batch;
 use deer_core::{Error, Result};
-use deer_encoders::nn::{DenseMlp, SliceAdam, Tape};
+use deer_nn::{DenseMlp, SliceAdam, Tape};
 
 use super::Sac;
 use super::networks::ActorPass;

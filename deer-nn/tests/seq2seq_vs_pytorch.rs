@@ -1,25 +1,19 @@
 //! deer's GRU seq2seq against a PyTorch implementation of the paper's equations
 //! (`scripts/gru_seq2seq_reference.py`), on the same weights and padded batch, for two
 //! configurations (dot attention with ReLU embeddings and mixed teacher forcing;
-//! scaled-dot attention, plain embeddings, always fed its own predictions): the burn
-//! module the encoders run online (representation, predictions), and the flat-buffer path
-//! pretraining runs (also the per-row errors, the loss and every parameter's gradient).
+//! scaled-dot attention, plain embeddings, always fed its own predictions): the training
+//! pass (representation, predictions, per-row errors, the loss and every parameter's
+//! gradient) and the online encoder's incremental steps (each row's representation, and
+//! its predicted current state where the decoder was fed its own predictions).
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
 use std::path::{Path, PathBuf};
 
-use burn::nn::Linear;
-use burn::prelude::*;
-use burn::tensor::TensorData;
-use deer_encoders::gru_seq2seq::dense::{DenseInput, DenseSeq2Seq, Seq2SeqTape};
-use deer_encoders::gru_seq2seq::{
-    Attention, EmbeddingActivation, Seq2Seq, Seq2SeqConfig, Seq2SeqInput,
+use deer_nn::seq2seq::{
+    Attention, EmbeddingActivation, OnlineScratch, Seq2Seq, Seq2SeqBatch, Seq2SeqConfig,
+    Seq2SeqTape, StepMajorBatch,
 };
-use deer_encoders::info_state_dataset::Seq2SeqBatch;
-use deer_encoders::nn::store;
-use deer_encoders::nn::tensor::{train_device, values};
-use rand::SeedableRng;
 use safetensors::SafeTensors;
 use safetensors::tensor::Dtype;
 
@@ -79,38 +73,27 @@ fn transpose(shape: &[usize], v: &[f32]) -> Vec<f32> {
         .collect()
 }
 
-fn linears(model: &Seq2Seq) -> Vec<(&'static str, &Linear)> {
-    vec![
-        ("state_embedding", &model.state_embedding),
-        ("action_embedding", &model.action_embedding),
-        ("encoder_gru.input", &model.encoder_gru.input),
-        ("encoder_gru.hidden", &model.encoder_gru.hidden),
-        ("decoder_state_embedding", &model.decoder_state_embedding),
-        ("decoder_gru.input", &model.decoder_gru.input),
-        ("decoder_gru.hidden", &model.decoder_gru.hidden),
-        ("output", &model.output),
-    ]
-}
+const LAYERS: [&str; 8] = [
+    "state_embedding",
+    "action_embedding",
+    "encoder_gru.input",
+    "encoder_gru.hidden",
+    "decoder_state_embedding",
+    "decoder_gru.input",
+    "decoder_gru.hidden",
+    "output",
+];
 
 fn check_case(case: &str, attention: Attention, activation: EmbeddingActivation) {
-    let device = train_device();
     let config = Seq2SeqConfig {
         hidden: 8,
         embedding: 5,
         attention,
         embedding_activation: activation,
     };
-    let mut model = config.init(
-        STATE,
-        ACTION,
-        &mut rand_chacha::ChaCha8Rng::seed_from_u64(0),
-        &device,
-    );
-    store::load(
-        &mut model,
-        &fixture(&format!("gru_seq2seq_{case}_weights.safetensors")),
-    )
-    .unwrap();
+    let mut net = Seq2Seq::zeros(&config, STATE, ACTION);
+    net.load(&fixture(&format!("gru_seq2seq_{case}_weights.safetensors")))
+        .unwrap();
     let data = Data {
         bytes: std::fs::read(fixture(&format!("gru_seq2seq_{case}_data.safetensors"))).unwrap(),
     };
@@ -124,79 +107,104 @@ fn check_case(case: &str, attention: Attention, activation: EmbeddingActivation)
         state_dim: STATE,
         action_dim: ACTION,
     };
-    let input = Seq2SeqInput::new(&batch, &device);
-    let (tf_shape, tf) = data.get("true_state");
-    let true_state = Tensor::from_data(TensorData::new(tf, [tf_shape[0], tf_shape[1]]), &device);
-    let encoded = model.encode(&input);
+    let (_, true_state) = data.get("true_state");
+    let input = StepMajorBatch::new(&batch, &true_state);
+    let mut tape = Seq2SeqTape::default();
+    let squared = net.forward(&input, &mut tape);
     assert_close(
         &format!("{case}: representation"),
-        &values(encoded.representation.clone()).unwrap(),
+        &net.representation(&input, &tape),
         &data.get("representation").1,
     );
-    let predictions = model.decode(&encoded, &input, &true_state);
-    assert_close(
-        &format!("{case}: predictions"),
-        &values(predictions.clone()).unwrap(),
-        &data.get("predictions").1,
-    );
-    // Training runs on the flat-buffer path: the loss, the row errors and the gradients.
-    check_dense(case, &model, &batch, &data);
-}
-
-/// The flat-buffer training path (pretraining's, `DenseSeq2Seq`) on the same weights and
-/// batch: the representation, predictions, row errors, loss and every gradient.
-fn check_dense(case: &str, model: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data) {
-    let dense = DenseSeq2Seq::from_model(model).unwrap();
-    let input = DenseInput::new(batch, &data.get("true_state").1);
-    let mut tape = Seq2SeqTape::default();
-    let squared = dense.forward(&input, &mut tape);
-    assert_close(
-        &format!("{case} (dense): representation"),
-        &dense.representation(&input, &tape),
-        &data.get("representation").1,
-    );
-    // Past a row's delay the dense path computes nothing (PyTorch's padded steps are
-    // masked out of the loss): compare the real steps, zeros elsewhere.
+    // Past a row's delay deer computes nothing (PyTorch's padded steps are masked out of
+    // the loss): compare the real steps, zeros elsewhere.
     let (shape, mut expected) = data.get("predictions");
     let (steps, state) = (shape[1], shape[2]);
     for (b, &d) in batch.delays.iter().enumerate() {
         expected[(b * steps + d) * state..(b + 1) * steps * state].fill(0.0);
     }
     assert_close(
-        &format!("{case} (dense): predictions"),
-        &dense.predictions_by_row(&input, &tape),
+        &format!("{case}: predictions"),
+        &net.predictions_by_row(&input, &tape),
         &expected,
     );
     assert_close(
-        &format!("{case} (dense): row errors"),
-        &dense.row_errors(&input, &tape),
+        &format!("{case}: row errors"),
+        &net.row_errors(&input, &tape),
         &data.get("row_errors").1,
     );
     let values = (batch.delays.iter().sum::<usize>() * STATE) as f64;
     assert_close(
-        &format!("{case} (dense): loss"),
+        &format!("{case}: loss"),
         &[(squared / values) as f32],
         &data.get("loss").1,
     );
-    let mut grads = vec![0.0; dense.params().len()];
-    dense.backward(&input, &mut tape, (1.0 / values) as f32, &mut grads);
-    for (name, _) in linears(model) {
-        let (w, b) = dense.layer_of(&grads, name).unwrap();
+    let mut grads = vec![0.0; net.params().len()];
+    net.backward(&input, &mut tape, (1.0 / values) as f32, &mut grads);
+    for name in LAYERS {
+        let (w, b) = net.layer_of(&grads, name).unwrap();
         let (shape, expected) = data.get(&format!("grad.{name}.weight"));
         assert_close(
-            &format!("{case} (dense): {name}.weight grad"),
+            &format!("{case}: {name}.weight grad"),
             w,
             &transpose(&shape, &expected),
         );
         assert_close(
-            &format!("{case} (dense): {name}.bias grad"),
+            &format!("{case}: {name}.bias grad"),
             b,
             &data.get(&format!("grad.{name}.bias")).1,
         );
     }
-    // Back to burn's module: the same parameters.
-    let back = DenseSeq2Seq::from_model(&dense.to_model(&train_device())).unwrap();
-    assert_eq!(back, dense);
+    check_online(case, &net, &batch, &data, &true_state);
+    // The weights file round-trips.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.safetensors");
+    net.save(&path).unwrap();
+    let mut back = Seq2Seq::zeros(&config, STATE, ACTION);
+    back.load(&path).unwrap();
+    assert_eq!(back, net);
+}
+
+/// The online encoder, one row at a time: `start` and one `push_action` per action give
+/// each row's representation; where the decoder was fed only its own predictions,
+/// `predict_last` gives the row's last prediction.
+fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, feed: &[f32]) {
+    let representation = data.get("representation").1;
+    let (shape, predictions) = data.get("predictions");
+    let steps = shape[1];
+    let (h, d) = (net.hidden_size(), batch.max_delay);
+    let mut scratch = OnlineScratch::default();
+    let mut states = Vec::new();
+    let mut predicted = 0;
+    for (b, &delay) in batch.delays.iter().enumerate() {
+        net.start(
+            &batch.states[b * STATE..(b + 1) * STATE],
+            &mut states,
+            &mut scratch,
+        );
+        for i in 0..delay {
+            let at = (b * d + i) * ACTION;
+            net.push_action(&batch.actions[at..at + ACTION], &mut states, &mut scratch);
+        }
+        assert_close(
+            &format!("{case}: online representation of row {b}"),
+            &states[delay * h..],
+            &representation[b * h..(b + 1) * h],
+        );
+        let own_predictions = feed[b * steps..b * steps + delay].iter().all(|&f| f == 0.0);
+        if delay > 0 && own_predictions {
+            let last = (b * steps + delay - 1) * STATE;
+            assert_close(
+                &format!("{case}: online predicted state of row {b}"),
+                &net.predict_last(&states, &mut scratch),
+                &predictions[last..last + STATE],
+            );
+            predicted += 1;
+        }
+    }
+    if case == "scaled" {
+        assert!(predicted > 0, "no row was fed only its own predictions");
+    }
 }
 
 #[test]

@@ -1,7 +1,7 @@
-//! Adam: the settings of burn's optimizer (PyTorch's defaults), Adam on a flat parameter
-//! vector ([`SliceAdam`], for [`super::DenseMlp`]), and a scalar Adam.
+//! Adam with PyTorch's defaults and arithmetic: on a flat parameter vector
+//! ([`SliceAdam`]: the fast path's networks, and, parameter by parameter, the autodiff
+//! path's [`crate::autodiff::Adam`]) and on one scalar ([`ScalarAdam`], SAC's `log α`).
 
-use burn::optim::AdamConfig;
 use serde::{Deserialize, Serialize};
 
 /// Adam's settings. The defaults are PyTorch's `torch.optim.Adam` (betas 0.9/0.999,
@@ -24,16 +24,6 @@ impl Default for AdamSettings {
             beta2: 0.999,
             eps: 1e-8,
         }
-    }
-}
-
-impl AdamSettings {
-    /// burn's optimizer config with these settings.
-    pub fn config(&self) -> AdamConfig {
-        AdamConfig::new()
-            .with_beta_1(self.beta1)
-            .with_beta_2(self.beta2)
-            .with_epsilon(self.eps)
     }
 }
 

@@ -2,21 +2,18 @@
 //! state after the last action, `h_{d+1}`) and `predicted_state` (DOLPS: the decoder's last
 //! predicted state, `ŝ_{t+d}`).
 //!
-//! Both keep the encoder states of the previous information state: when the new one holds
-//! the same received state and one more action (a constant delay between receptions), the
-//! representation costs one GRU step whatever the delay.
+//! Both run any [`Seq2SeqModel`] (the checkpoint's `model.toml` names it) and keep the
+//! encoder states of the previous information state: when the new one holds the same
+//! received state and one more action (a constant delay between receptions), the
+//! representation costs one encoder step whatever the delay.
 
 use std::path::{Path, PathBuf};
 
-use burn::prelude::*;
-use burn::tensor::TensorData;
 use deer_core::{ArtifactStore, Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result};
 use serde::{Deserialize, Serialize};
 
-use super::model::{Encoded, Seq2Seq, Seq2SeqInput};
-use super::pretrain::{ModelInfo, PretrainSpec};
-use crate::info_state_dataset::Seq2SeqBatch;
-use crate::nn::tensor::{plain_device, values};
+use crate::pretrain::{ModelInfo, PretrainSpec};
+use crate::seq2seq_model::Seq2SeqModel;
 
 /// Which pretrained seq2seq an encoder uses: a pretraining folder (`checkpoint`), or a
 /// pretraining spec (`[encoder.pretrain]`) whose checkpoint is a cached artifact, pretrained
@@ -129,16 +126,14 @@ struct Cache {
     state: Vec<f32>,
     state_time: u64,
     actions: Vec<f32>,
-    /// `h_1, ..., h_{z+1}`, each `[1, K1]`.
-    hidden: Vec<Tensor<2>>,
+    /// The model's encoder states after the state and each action, one after the other.
+    states: Vec<f32>,
 }
 
 /// A frozen pretrained seq2seq as an [`Encoder`].
 pub struct Seq2SeqEncoder {
-    model: Seq2Seq,
+    model: Box<dyn Seq2SeqModel>,
     output: Output,
-    state_dim: usize,
-    action_dim: usize,
     cache: Option<Cache>,
 }
 
@@ -146,7 +141,7 @@ impl Seq2SeqEncoder {
     /// Loads the checkpoint in `dir` for the env of `ctx`, whose sizes it must fit and whose
     /// largest delay must not exceed the one it was pretrained for.
     pub fn load(dir: &Path, ctx: &EncoderContext, output: Output) -> Result<Self> {
-        let (info, model) = ModelInfo::load(dir, &plain_device())?;
+        let (info, model) = ModelInfo::load(dir)?;
         let (s, a) = (ctx.observation_space.dim(), ctx.action_space.dim());
         if (info.state_dim, info.action_dim) != (s, a) {
             return Err(Error::spec(format!(
@@ -166,115 +161,90 @@ impl Seq2SeqEncoder {
                 ctx.max_delay
             )));
         }
-        Ok(Self::new(model, output, s, a))
+        Ok(Self::new(model, output))
     }
 
-    /// An encoder over `model` (on the plain device) for `state_dim`-d states and
-    /// `action_dim`-d actions.
-    pub fn new(model: Seq2Seq, output: Output, state_dim: usize, action_dim: usize) -> Self {
+    /// An encoder over `model`.
+    pub fn new(model: Box<dyn Seq2SeqModel>, output: Output) -> Self {
         Self {
             model,
             output,
-            state_dim,
-            action_dim,
             cache: None,
         }
     }
 
-    fn row(&self, v: &[f32]) -> Tensor<2> {
-        Tensor::from_data(TensorData::new(v.to_vec(), [1, v.len()]), &plain_device())
+    /// The model.
+    pub fn model(&self) -> &dyn Seq2SeqModel {
+        self.model.as_ref()
     }
 
-    /// Brings the cache to `info`: one GRU step per action beyond the cached ones when the
-    /// cached info state is a prefix of `info`, else from `h_1`.
-    fn update_cache(&mut self, info: &InfoState) {
+    /// Brings the cache to `info`: one encoder step per action beyond the cached ones when
+    /// the cached info state is a prefix of `info`, else from the received state.
+    fn update_cache(&mut self, info: &InfoState) -> Result<()> {
         let reusable = self.cache.as_ref().is_some_and(|c| {
             c.state_time == info.state_time
                 && c.state == info.state
                 && info.actions.starts_with(&c.actions)
         });
-        if !reusable {
-            self.cache = Some(Cache {
-                state: info.state.clone(),
-                state_time: info.state_time,
-                actions: Vec::new(),
-                hidden: vec![self.model.first_state(self.row(&info.state))],
-            });
-        }
-        let Some(mut cache) = self.cache.take() else {
-            return;
+        let mut cache = match self.cache.take() {
+            Some(cache) if reusable => cache,
+            old => {
+                let mut states = old.map(|c| c.states).unwrap_or_default();
+                self.model.start(&info.state, &mut states)?;
+                Cache {
+                    state: info.state.clone(),
+                    state_time: info.state_time,
+                    actions: Vec::new(),
+                    states,
+                }
+            }
         };
-        let a = self.action_dim;
+        let a = info.action_dim;
         while cache.actions.len() < info.actions.len() {
             let k = cache.actions.len();
             let action = &info.actions[k..k + a];
-            let last = cache.hidden[cache.hidden.len() - 1].clone();
-            cache
-                .hidden
-                .push(self.model.next_state(last, self.row(action)));
+            self.model.push_action(action, &mut cache.states)?;
             cache.actions.extend_from_slice(action);
         }
         self.cache = Some(cache);
-    }
-
-    /// `ŝ_{t+z}` from the cached encoder states, the decoder fed its own predictions.
-    fn predict(&self, cache: &Cache, z: usize) -> Result<Vec<f32>> {
-        let device = plain_device();
-        let (s, a) = (self.state_dim, self.action_dim);
-        let batch = Seq2SeqBatch {
-            states: cache.state.clone(),
-            actions: vec![0.0; z * a],
-            targets: vec![0.0; z * s],
-            delays: vec![z],
-            max_delay: z,
-            state_dim: s,
-            action_dim: a,
-        };
-        let input = Seq2SeqInput::new(&batch, &device);
-        let encoded = Encoded {
-            states: Tensor::stack(cache.hidden.clone(), 1),
-            representation: cache.hidden[z].clone(),
-        };
-        let predictions = self
-            .model
-            .decode(&encoded, &input, &Tensor::zeros([1, z], &device));
-        values(predictions.narrow(1, z - 1, 1).reshape([1, s]))
+        Ok(())
     }
 }
 
 impl Encoder for Seq2SeqEncoder {
     fn dim(&self) -> usize {
         match self.output {
-            Output::Representation => self.model.hidden_size(),
-            Output::PredictedState => self.state_dim,
+            Output::Representation => self.model.representation_dim(),
+            Output::PredictedState => self.model.state_dim(),
         }
     }
 
     fn encode(&mut self, info: &InfoState) -> Result<Vec<f32>> {
-        if info.state.len() != self.state_dim
-            || info.action_dim != self.action_dim
-            || !info.actions.len().is_multiple_of(self.action_dim.max(1))
+        let (s, a) = (self.model.state_dim(), self.model.action_dim());
+        if info.state.len() != s
+            || info.action_dim != a
+            || !info.actions.len().is_multiple_of(a.max(1))
         {
             return Err(Error::Space(format!(
-                "the seq2seq encoder is for {}-d states and {}-d actions; it got a {}-d state \
+                "the seq2seq encoder is for {s}-d states and {a}-d actions; it got a {}-d state \
                  and {} action values of {}",
-                self.state_dim,
-                self.action_dim,
                 info.state.len(),
                 info.actions.len(),
                 info.action_dim
             )));
         }
-        self.update_cache(info);
-        let cache = self
-            .cache
-            .as_ref()
-            .ok_or_else(|| Error::Other("the seq2seq encoder lost its cache".into()))?;
-        let z = info.delay();
+        if self.output == Output::PredictedState && info.delay() == 0 {
+            return Ok(info.state.clone());
+        }
+        let width = self.model.representation_dim();
+        self.update_cache(info)?;
+        let states = match &self.cache {
+            Some(cache) => &cache.states,
+            None => return Err(Error::Other("the seq2seq encoder lost its cache".into())),
+        };
         match self.output {
-            Output::Representation => values(cache.hidden[z].clone()),
-            Output::PredictedState if z == 0 => Ok(info.state.clone()),
-            Output::PredictedState => self.predict(cache, z),
+            Output::Representation => Ok(states[states.len().saturating_sub(width)..].to_vec()),
+            Output::PredictedState => self.model.predict_last(states),
         }
     }
 }
@@ -283,23 +253,23 @@ impl Encoder for Seq2SeqEncoder {
 mod tests {
     #![allow(clippy::unwrap_used)]
 
-    use super::*;
-    use crate::gru_seq2seq::Seq2SeqConfig;
+    use deer_nn::seq2seq::{Seq2Seq, Seq2SeqBatch, Seq2SeqConfig, Seq2SeqTape, StepMajorBatch};
     use rand::SeedableRng;
 
-    fn encoder(output: Output) -> Seq2SeqEncoder {
+    use super::*;
+    use crate::gru_model::GruModel;
+
+    fn net() -> Seq2Seq {
         let config = Seq2SeqConfig {
             hidden: 6,
             embedding: 4,
             ..Seq2SeqConfig::default()
         };
-        let model = config.init(
-            3,
-            2,
-            &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
-            &plain_device(),
-        );
-        Seq2SeqEncoder::new(model, output, 3, 2)
+        config.init(3, 2, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3))
+    }
+
+    fn encoder(output: Output) -> Seq2SeqEncoder {
+        Seq2SeqEncoder::new(Box::new(GruModel::new(net())), output)
     }
 
     fn info(state: [f32; 3], actions: &[f32], state_time: u64) -> InfoState {
@@ -312,31 +282,45 @@ mod tests {
         }
     }
 
+    /// The training pass on a one-row batch of `info` (the decoder fed its own
+    /// predictions): its representation and predictions.
+    fn batch_pass(info: &InfoState) -> (Vec<f32>, Vec<f32>) {
+        let z = info.delay();
+        let batch = Seq2SeqBatch {
+            states: info.state.clone(),
+            actions: info.actions.clone(),
+            targets: vec![0.0; 3 * z],
+            delays: vec![z],
+            max_delay: z,
+            state_dim: 3,
+            action_dim: 2,
+        };
+        let input = StepMajorBatch::new(&batch, &vec![0.0; z]);
+        let (net, mut tape) = (net(), Seq2SeqTape::default());
+        net.forward(&input, &mut tape);
+        (
+            net.representation(&input, &tape),
+            net.predictions_by_row(&input, &tape),
+        )
+    }
+
+    fn assert_close(a: &[f32], b: &[f32], what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() < 1e-6, "{what}: {x} vs {y}");
+        }
+    }
+
     #[test]
-    fn cached_encodings_equal_fresh_ones_and_the_batch_encoder() {
+    fn cached_encodings_equal_fresh_ones_and_the_training_pass() {
         let actions = [0.1, -0.2, 0.3, 0.4, -0.5, 0.6, 0.7, -0.8];
         let mut cached = encoder(Output::Representation);
         for z in 0..=4 {
             let i = info([0.5, -1.0, 2.0], &actions[..2 * z], 7);
             let ours = cached.encode(&i).unwrap();
-            // A fresh encoder (no cache) agrees.
+            // A fresh encoder (no cache) agrees, and so does the training pass.
             assert_eq!(ours, encoder(Output::Representation).encode(&i).unwrap());
-            // So does the padded batch encoder, the one pretraining uses.
-            let model = &cached.model;
-            let batch = Seq2SeqBatch {
-                states: i.state.clone(),
-                actions: [&actions[..2 * z], &vec![0.0; 2 * (4 - z)][..]].concat(),
-                targets: vec![0.0; 12],
-                delays: vec![z],
-                max_delay: 4,
-                state_dim: 3,
-                action_dim: 2,
-            };
-            let input = Seq2SeqInput::new(&batch, &plain_device());
-            let batched = values(model.encode(&input).representation).unwrap();
-            for (a, b) in ours.iter().zip(&batched) {
-                assert!((a - b).abs() < 1e-6, "z = {z}: {a} vs {b}");
-            }
+            assert_close(&ours, &batch_pass(&i).0, &format!("z = {z}"));
         }
         // A newly received state, and a slid window (same state, oldest action gone), are
         // encoded from scratch.
@@ -360,24 +344,7 @@ mod tests {
         assert_eq!(dolps.encode(&undelayed).unwrap(), vec![0.5, -1.0, 2.0]);
         let delayed = info([0.5, -1.0, 2.0], &[0.1, -0.2, 0.3, 0.4], 3);
         let ours = dolps.encode(&delayed).unwrap();
-        let model = &dolps.model;
-        let batch = Seq2SeqBatch {
-            states: delayed.state.clone(),
-            actions: delayed.actions.clone(),
-            targets: vec![0.0; 6],
-            delays: vec![2],
-            max_delay: 2,
-            state_dim: 3,
-            action_dim: 2,
-        };
-        let device = plain_device();
-        let input = Seq2SeqInput::new(&batch, &device);
-        let encoded = model.encode(&input);
-        let predictions = model.decode(&encoded, &input, &Tensor::zeros([1, 2], &device));
-        let last = values(predictions).unwrap()[3..6].to_vec();
-        for (a, b) in ours.iter().zip(&last) {
-            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
-        }
+        assert_close(&ours, &batch_pass(&delayed).1[3..6], "ŝ_{t+2}");
         let wrong = InfoState {
             state: vec![0.0; 4],
             ..delayed

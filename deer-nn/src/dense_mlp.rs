@@ -2,9 +2,10 @@
 //! backward pass, for hot training loops (SAC's update) where burn's per-op allocation and
 //! dispatch cost more than the arithmetic.
 //!
-//! The arithmetic is [`super::Mlp`]'s (and PyTorch's `nn.Linear` + `nn.ReLU`): same
-//! layout (`[in, out]` weights), same initialisation, drawn in the same order from the
-//! same RNG, so a seed gives the same network either way. What differs is the execution:
+//! The arithmetic is PyTorch's `nn.Linear` + `nn.ReLU` (and the autodiff path's
+//! [`crate::autodiff::Mlp`]'s): same layout (`[in, out]` weights), same initialisation
+//! ([`crate::init`]), so a seed gives the same network either way. What differs is the
+//! execution:
 //! all parameters sit in one flat vector (so Adam and Polyak averaging are single loops),
 //! the bias and ReLU are applied in one pass over each product, and every intermediate
 //! lives in a reusable [`Tape`], so a training step allocates nothing once warm.
@@ -13,8 +14,9 @@ use std::ops::Range;
 
 use rand::Rng;
 
-use super::MlpConfig;
-use super::matmul::{MatRef, matmul};
+use crate::MlpConfig;
+use crate::init::{fill_uniform, linear_bound};
+use crate::matmul::{MatRef, matmul};
 
 /// A multilayer perceptron `Linear → ReLU → … → Linear` whose parameters are one flat
 /// vector: per layer its `[in, out]` row-major weight, then its bias.
@@ -51,19 +53,14 @@ impl Tape {
 }
 
 impl DenseMlp {
-    /// A network of `config`'s sizes initialised as [`MlpConfig::init`] does (weights and
+    /// A network of `config`'s sizes initialised as [`crate::autodiff::Mlp::init`] does (weights and
     /// biases uniform in `±1/sqrt(fan_in)`, PyTorch's `nn.Linear`), with the same draws.
     pub fn init<R: Rng + ?Sized>(config: &MlpConfig, rng: &mut R) -> Self {
-        let mut sizes = vec![config.input];
-        sizes.extend(&config.hidden);
-        sizes.push(config.output);
-        let mut net = Self::zeros(sizes);
+        let mut net = Self::zeros(config.sizes());
         for i in 0..net.layers() {
-            let bound = 1.0 / (net.sizes[i] as f32).sqrt();
+            let bound = linear_bound(net.sizes[i]);
             let (weight, bias) = net.layer_mut(i);
-            for v in weight.iter_mut().chain(bias.iter_mut()) {
-                *v = rng.random_range(-bound..=bound);
-            }
+            fill_uniform(weight, bias, bound, rng);
         }
         net
     }
@@ -288,33 +285,6 @@ impl DenseMlp {
     }
 }
 
-/// The output columns `cols` of a `[fan_in, fan_out]` row-major weight, in PyTorch's
-/// `[out, in]` layout (`cols.len()` rows of `fan_in`).
-pub fn to_pytorch(weight: &[f32], fan_in: usize, fan_out: usize, cols: Range<usize>) -> Vec<f32> {
-    let width = cols.len();
-    (0..width * fan_in)
-        .map(|k| weight[(k % fan_in) * fan_out + cols.start + k / fan_in])
-        .collect()
-}
-
-/// The inverse of [`to_pytorch`]: writes `pytorch` (`[cols.len(), fan_in]`) into the
-/// output columns `cols` of the `[fan_in, fan_out]` row-major `weight`.
-///
-/// # Panics
-/// If `pytorch` does not hold `cols.len() · fan_in` values.
-pub fn from_pytorch(
-    pytorch: &[f32],
-    weight: &mut [f32],
-    fan_in: usize,
-    fan_out: usize,
-    cols: Range<usize>,
-) {
-    assert_eq!(pytorch.len(), cols.len() * fan_in, "from_pytorch: size");
-    for (k, v) in pytorch.iter().enumerate() {
-        weight[(k % fan_in) * fan_out + cols.start + k / fan_in] = *v;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -323,7 +293,8 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     use super::*;
-    use crate::nn::tensor::{matrix, train_device, values};
+    use crate::autodiff::{Mlp, matrix, train_device, values};
+    use crate::weights::{from_pytorch, to_pytorch};
 
     fn config() -> MlpConfig {
         MlpConfig {
@@ -337,7 +308,7 @@ mod tests {
     fn the_same_seed_gives_burns_mlp_and_the_same_outputs_and_gradients() {
         let dense = DenseMlp::init(&config(), &mut ChaCha8Rng::seed_from_u64(3));
         let device = train_device();
-        let mlp = config().init(&mut ChaCha8Rng::seed_from_u64(3), &device);
+        let mlp = Mlp::init(&config(), &mut ChaCha8Rng::seed_from_u64(3), &device);
         let rows = 4;
         let x: Vec<f32> = (0..rows * 5).map(|i| (i as f32 * 0.7).sin()).collect();
         let upstream: Vec<f32> = (0..rows * 3).map(|i| (i as f32 * 0.3).cos()).collect();

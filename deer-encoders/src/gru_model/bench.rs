@@ -7,13 +7,12 @@ use deer_core::{Encoder, Error, InfoState, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::dense::DenseSeq2Seq;
-use super::encoder::{Output, Seq2SeqEncoder};
-use super::model::Seq2SeqConfig;
-use super::pretrain::{SplitBatch, StepBuffers, train_step};
-use crate::info_state_dataset::Seq2SeqBatch;
-use crate::nn::tensor::plain_device;
-use crate::nn::{AdamSettings, SliceAdam};
+use deer_nn::seq2seq::{Seq2SeqBatch, Seq2SeqConfig};
+use deer_nn::{AdamSettings, SliceAdam};
+
+use super::GruModel;
+use super::split_batch::{SplitBatch, StepBuffers, train_step};
+use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
 
 /// The shapes of a benchmark: HalfCheetah's (17-d states, 6-d actions), the paper's
 /// recommended `K1 = 256`, `K2 = 64`, delays up to 8, batches of 256.
@@ -83,14 +82,17 @@ pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize)
             embedding: shapes.embedding,
             ..Seq2SeqConfig::default()
         };
-        let model = config.init(shapes.state, shapes.action, &mut rng, &plain_device());
-        let mut model = DenseSeq2Seq::from_model(&model)?;
+        let mut model = config.init(shapes.state, shapes.action, &mut rng);
         let mut optim = SliceAdam::new(model.params().len());
         let adam = AdamSettings::default();
         let mut buffers = StepBuffers::default();
         let batch = random_batch(shapes, &mut rng);
         let mut step = |rng: &mut ChaCha8Rng| -> Result<()> {
-            let split = SplitBatch::new(&batch, 0.5, rng);
+            let steps = batch.delays.iter().copied().max().unwrap_or(0);
+            let feed: Vec<f32> = (0..batch.len() * steps)
+                .map(|_| f32::from(u8::from(rng.random_bool(0.5))))
+                .collect();
+            let split = SplitBatch::new(&batch, &feed);
             let loss = train_step(&mut model, &mut optim, (1e-3, &adam), &split, &mut buffers);
             if loss.is_finite() {
                 Ok(())
@@ -133,10 +135,8 @@ pub fn encode_micros(shapes: PretrainShapes, repeats: usize) -> Result<(f64, f64
             embedding: shapes.embedding,
             ..Seq2SeqConfig::default()
         };
-        let device = crate::nn::tensor::plain_device();
-        let model = config.init(shapes.state, shapes.action, &mut rng, &device);
-        let mut encoder =
-            Seq2SeqEncoder::new(model, Output::Representation, shapes.state, shapes.action);
+        let model = GruModel::new(config.init(shapes.state, shapes.action, &mut rng));
+        let mut encoder = Seq2SeqEncoder::new(Box::new(model), Output::Representation);
         let (d, a) = (shapes.max_delay, shapes.action);
         let mut uniform =
             |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };

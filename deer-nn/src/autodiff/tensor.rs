@@ -1,4 +1,4 @@
-//! Devices and conversions between plain vectors and burn tensors.
+//! Devices, and conversions between plain vectors and burn tensors.
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -25,12 +25,4 @@ pub fn values<const D: usize>(tensor: Tensor<D>) -> Result<Vec<f32>> {
         .into_data()
         .try_to_vec::<f32>()
         .map_err(|e| Error::Other(format!("reading a tensor: {e:?}")))
-}
-
-/// A scalar tensor's value.
-pub fn scalar<const D: usize>(tensor: Tensor<D>) -> Result<f32> {
-    values(tensor)?
-        .first()
-        .copied()
-        .ok_or_else(|| Error::Other("an empty tensor where a scalar was expected".into()))
 }

@@ -12,20 +12,16 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use burn::module::Module;
 use deer_core::agent::{Metrics, Transition};
 use deer_core::trajectories::Episode;
 use deer_core::{Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result, Trajectories};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::encoder::{Output, Seq2SeqEncoder};
-use super::model::{Seq2Seq, Seq2SeqConfig};
-use super::pretrain::{PretrainSettings, fit};
 use crate::info_state_dataset::InfoStateDataset;
-use crate::nn::store;
-use crate::nn::tensor::train_device;
+use crate::pretrain::spec::{default_validation_fraction, validate_fraction};
+use crate::pretrain::{PretrainSettings, fit};
+use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
+use crate::seq2seq_model::{ModelSpec, Seq2SeqModel};
 
 /// online-DEER's encoder.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -37,12 +33,14 @@ pub struct OnlineSeq2SeqSpec {
     /// The longest info state to train on (default: the delay model's largest delay).
     #[serde(default)]
     pub max_delay: Option<usize>,
-    /// The fraction of runs held out for validation at each refit (default 0.1).
+    /// The fraction of runs held out for validation at each refit (default 0.1, as
+    /// `deer pretrain`'s).
     #[serde(default = "default_validation_fraction")]
     pub validation_fraction: f64,
-    /// The network.
+    /// The model, as `deer pretrain`'s `[model]` (`type`, the GRU seq2seq `gru` when
+    /// absent).
     #[serde(default)]
-    pub model: Seq2SeqConfig,
+    pub model: ModelSpec,
     /// Each refit's optimisation (`deer pretrain`'s settings; a refit continues from the
     /// current weights with a fresh Adam).
     #[serde(default)]
@@ -53,14 +51,12 @@ fn default_refit_every() -> u64 {
     300_000
 }
 
-fn default_validation_fraction() -> f64 {
-    0.1
-}
-
 #[typetag::serde(name = "online_seq2seq")]
 impl EncoderSpec for OnlineSeq2SeqSpec {
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
-        self.model.validate()?;
+        self.model.0.validate()?;
+        self.train.validate("[encoder.train]")?;
+        validate_fraction("validation_fraction", self.validation_fraction)?;
         if self.refit_every == 0 {
             return Err(Error::spec(
                 "online_seq2seq: refit_every must be at least 1",
@@ -68,14 +64,9 @@ impl EncoderSpec for OnlineSeq2SeqSpec {
         }
         let max_delay = self.max_delay.unwrap_or(ctx.max_delay).max(1);
         let (s, a) = (ctx.observation_space.dim(), ctx.action_space.dim());
-        let model = self.model.init(
-            s,
-            a,
-            &mut ChaCha8Rng::seed_from_u64(ctx.seed),
-            &train_device(),
-        );
+        let model = self.model.0.build(s, a, ctx.seed)?;
         Ok(Box::new(OnlineSeq2SeqEncoder {
-            frozen: Seq2SeqEncoder::new(model.valid(), Output::Representation, s, a),
+            frozen: Seq2SeqEncoder::new(model.clone_model(), Output::Representation),
             model,
             spec: self.clone(),
             max_delay,
@@ -162,8 +153,8 @@ struct OnlineState {
 
 /// The encoder built by [`OnlineSeq2SeqSpec`].
 pub struct OnlineSeq2SeqEncoder {
-    /// The network being refit (training device).
-    model: Seq2Seq,
+    /// The model being refit.
+    model: Box<dyn Seq2SeqModel>,
     /// Its frozen copy that encodes.
     frozen: Seq2SeqEncoder,
     spec: OnlineSeq2SeqSpec,
@@ -191,7 +182,14 @@ impl OnlineSeq2SeqEncoder {
         if dataset.train().is_empty() {
             return Ok(Metrics::new());
         }
-        let (best, summary) = fit(&self.model, &dataset, &self.spec.train, seed)?;
+        let (best, summary) = fit(
+            self.model.clone_model(),
+            &dataset,
+            &self.spec.train,
+            seed,
+            None,
+            false,
+        )?;
         self.set_model(best);
         let best_mse = summary
             .epochs
@@ -207,9 +205,8 @@ impl OnlineSeq2SeqEncoder {
         ])
     }
 
-    fn set_model(&mut self, model: Seq2Seq) {
-        let (s, a) = (self.data.obs_dim(), self.data.action_dim());
-        self.frozen = Seq2SeqEncoder::new(model.valid(), Output::Representation, s, a);
+    fn set_model(&mut self, model: Box<dyn Seq2SeqModel>) {
+        self.frozen = Seq2SeqEncoder::new(model.clone_model(), Output::Representation);
         self.model = model;
     }
 }
@@ -240,7 +237,7 @@ impl Encoder for OnlineSeq2SeqEncoder {
         let json = serde_json::to_vec(&self.state).map_err(|e| Error::Other(e.to_string()))?;
         std::fs::write(dir.join(STATE_FILE), json).map_err(|e| Error::io(dir, e))?;
         self.data.save(&dir.join(DATA_FILE))?;
-        store::save(&self.model, &dir.join(MODEL_FILE))
+        self.model.save(&dir.join(MODEL_FILE))
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
@@ -249,8 +246,8 @@ impl Encoder for OnlineSeq2SeqEncoder {
         self.state = serde_json::from_slice(&text)
             .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
         self.data = Trajectories::load(&dir.join(DATA_FILE))?;
-        let mut model = self.model.clone();
-        store::load(&mut model, &dir.join(MODEL_FILE))?;
+        let mut model = self.model.clone_model();
+        model.load(&dir.join(MODEL_FILE))?;
         self.set_model(model);
         self.episode = EpisodeLog::default();
         Ok(())

@@ -1,0 +1,179 @@
+//! `gru`: DEER's GRU seq2seq as a [`Seq2SeqModel`], deer-nn's flat network
+//! ([`deer_nn::seq2seq::Seq2Seq`]) with its training step ([`split_batch`]: two halves as
+//! parallel tasks), its validation and its incremental online step.
+//!
+//! ```toml
+//! [model]            # `type = "gru"` is the default
+//! hidden = 256       # K1
+//! embedding = 64     # K2
+//! attention = "dot"  # or "scaled_dot"
+//! ```
+
+pub mod bench;
+pub mod split_batch;
+
+use std::path::Path;
+
+use deer_core::Result;
+use deer_nn::seq2seq::{
+    OnlineScratch, Seq2Seq, Seq2SeqBatch, Seq2SeqConfig, Seq2SeqTape, StepMajorBatch,
+};
+use deer_nn::{AdamSettings, SliceAdam};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::seq2seq_model::{Seq2SeqModel, Seq2SeqModelSpec, size_error};
+use split_batch::{SplitBatch, StepBuffers, train_step};
+
+/// The `[model]` table of the GRU seq2seq: the appendix's sizes and the choices the paper
+/// leaves open ([`Seq2SeqConfig`]'s fields).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct GruModelSpec(pub Seq2SeqConfig);
+
+#[typetag::serde(name = "gru")]
+impl Seq2SeqModelSpec for GruModelSpec {
+    fn validate(&self) -> Result<()> {
+        self.0.validate()
+    }
+
+    fn build(
+        &self,
+        state_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Result<Box<dyn Seq2SeqModel>> {
+        self.0.validate()?;
+        let net = self
+            .0
+            .init(state_dim, action_dim, &mut ChaCha8Rng::seed_from_u64(seed));
+        Ok(Box::new(GruModel::new(net)))
+    }
+
+    fn label(&self) -> String {
+        format!("k{}", self.0.hidden)
+    }
+
+    fn clone_spec(&self) -> Box<dyn Seq2SeqModelSpec> {
+        Box::new(self.clone())
+    }
+}
+
+deer_core::register_plugin!(
+    Model,
+    "gru",
+    "DEER's GRU seq2seq with attention (the paper's appendix; `hidden` K1, `embedding` K2, `attention`, `embedding_activation`)"
+);
+
+/// The GRU seq2seq with its optimiser and buffers.
+#[derive(Clone, Debug)]
+pub struct GruModel {
+    net: Seq2Seq,
+    optim: SliceAdam,
+    buffers: StepBuffers,
+    tape: Seq2SeqTape,
+    scratch: OnlineScratch,
+}
+
+impl GruModel {
+    /// The model over `net`, with a fresh optimiser.
+    pub fn new(net: Seq2Seq) -> Self {
+        Self {
+            optim: SliceAdam::new(net.params().len()),
+            net,
+            buffers: StepBuffers::default(),
+            tape: Seq2SeqTape::default(),
+            scratch: OnlineScratch::default(),
+        }
+    }
+
+    /// The network.
+    pub fn net(&self) -> &Seq2Seq {
+        &self.net
+    }
+}
+
+impl Seq2SeqModel for GruModel {
+    fn state_dim(&self) -> usize {
+        self.net.state_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.net.action_dim()
+    }
+
+    fn representation_dim(&self) -> usize {
+        self.net.hidden_size()
+    }
+
+    fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
+        Box::new(Self::new(self.net.clone()))
+    }
+
+    fn reset_optimizer(&mut self) {
+        self.optim = SliceAdam::new(self.net.params().len());
+    }
+
+    fn train_step(
+        &mut self,
+        batch: &Seq2SeqBatch,
+        feed: &[f32],
+        lr: f64,
+        adam: &AdamSettings,
+    ) -> Result<f64> {
+        let split = SplitBatch::new(batch, feed);
+        Ok(train_step(
+            &mut self.net,
+            &mut self.optim,
+            (lr, adam),
+            &split,
+            &mut self.buffers,
+        ))
+    }
+
+    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>> {
+        let steps = batch.delays.iter().copied().max().unwrap_or(0);
+        let input = StepMajorBatch::new(batch, &vec![0.0; batch.len() * steps]);
+        self.net.forward(&input, &mut self.tape);
+        Ok(self.net.row_errors(&input, &self.tape))
+    }
+
+    fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()> {
+        if state.len() != self.net.state_dim() {
+            return Err(size_error("state", self.net.state_dim(), state.len()));
+        }
+        self.net.start(state, states, &mut self.scratch);
+        Ok(())
+    }
+
+    fn push_action(&mut self, action: &[f32], states: &mut Vec<f32>) -> Result<()> {
+        if action.len() != self.net.action_dim() {
+            return Err(size_error("action", self.net.action_dim(), action.len()));
+        }
+        if states.len() < self.net.hidden_size() {
+            return Err(deer_core::Error::Other(
+                "the seq2seq model was given an action before a state".into(),
+            ));
+        }
+        self.net.push_action(action, states, &mut self.scratch);
+        Ok(())
+    }
+
+    fn predict_last(&mut self, states: &[f32]) -> Result<Vec<f32>> {
+        if states.len() < 2 * self.net.hidden_size() {
+            return Err(deer_core::Error::Other(
+                "the seq2seq model predicts a state only after at least one action".into(),
+            ));
+        }
+        Ok(self.net.predict_last(states, &mut self.scratch))
+    }
+
+    fn save(&self, path: &Path) -> Result<()> {
+        self.net.save(path)
+    }
+
+    fn load(&mut self, path: &Path) -> Result<()> {
+        self.net.load(path)
+    }
+}

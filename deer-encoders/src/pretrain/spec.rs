@@ -1,0 +1,299 @@
+//! [`PretrainSpec`]: what `deer pretrain` does, and pretraining into a folder or into a
+//! cached artifact.
+
+use std::path::{Path, PathBuf};
+
+use deer_core::metrics::MetricsWriter;
+use deer_core::progress::Progress;
+use deer_core::run_dir::RunDir;
+use deer_core::{ArtifactStore, DatasetSpec, Error, Result, Trajectories};
+use deer_nn::AdamSettings;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::ModelInfo;
+use super::fit::{PretrainSummary, fit};
+use crate::info_state_dataset::InfoStateDataset;
+use crate::seq2seq_model::ModelSpec;
+
+/// The artifact kind of a pretrained checkpoint.
+pub const ARTIFACT_KIND: &str = "seq2seq";
+
+/// What `deer pretrain` does. The data is a trajectory file (`dataset`) or a dataset spec
+/// (`[collect]`, collected as a cached artifact on first use).
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainSpec {
+    /// The root seed of the initial weights, the split, the shuffles and the teacher-forcing
+    /// draws (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// The trajectory file (`deer collect`); relative paths are from the working folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<PathBuf>,
+    /// The dataset spec to collect instead of `dataset`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collect: Option<DatasetSpec>,
+    /// `D`, the longest information state to train on: pairs for every delay `1..=D`
+    /// (default 8, the paper's largest constant delay).
+    #[serde(default = "default_max_delay")]
+    pub max_delay: usize,
+    /// The fraction of episodes held out for validation (default 0.1).
+    #[serde(default = "default_validation_fraction")]
+    pub validation_fraction: f64,
+    /// The model (`[model]`; `type` names it, the GRU seq2seq `gru` when absent).
+    #[serde(default)]
+    pub model: ModelSpec,
+    /// The optimisation.
+    #[serde(default)]
+    pub train: PretrainSettings,
+}
+
+fn default_max_delay() -> usize {
+    8
+}
+
+/// The default fraction of episodes (or online-DEER's runs) held out for validation.
+pub(crate) fn default_validation_fraction() -> f64 {
+    0.1
+}
+
+/// The optimisation settings of [`PretrainSpec`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PretrainSettings {
+    /// The most epochs (default 20).
+    pub epochs: usize,
+    /// Stop after this many epochs without a lower validation MSE; 0 never stops early
+    /// (default 3).
+    pub patience: usize,
+    /// Pairs per batch (default 256).
+    pub batch_size: usize,
+    /// Batches per epoch, each epoch drawing from a fresh shuffle; 0 is one full pass over
+    /// the training pairs (default 0).
+    pub batches_per_epoch: usize,
+    /// Adam's learning rate (default 1e-3).
+    pub lr: f64,
+    /// Adam's moments and ε (PyTorch's defaults).
+    pub adam: AdamSettings,
+    /// The teacher-forcing probability: the chance, drawn per pair and step, that the
+    /// decoder is fed the true previous state rather than its own prediction (the paper's
+    /// `1 - p`; its text and its equation disagree on which one `p` is; default 0.5).
+    pub true_state_probability: f64,
+    /// Validation pairs evaluated per epoch, a fixed random subset; 0 uses them all
+    /// (default 20 000).
+    pub validation_pairs: usize,
+}
+
+impl PretrainSettings {
+    /// Checks the settings; `table` names where they are in errors (`[train]`).
+    pub fn validate(&self, table: &str) -> Result<()> {
+        if self.epochs == 0 || self.batch_size == 0 {
+            return Err(Error::spec(format!(
+                "{table} epochs and batch_size must be at least 1, got {} and {}",
+                self.epochs, self.batch_size
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.true_state_probability) {
+            return Err(Error::spec(format!(
+                "{table} true_state_probability must be in [0, 1], got {}",
+                self.true_state_probability
+            )));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(Error::spec(format!(
+                "{table} lr must be positive, got {}",
+                self.lr
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Checks a validation fraction (`field` names it in errors).
+pub(crate) fn validate_fraction(field: &str, fraction: f64) -> Result<()> {
+    if (0.0..1.0).contains(&fraction) {
+        Ok(())
+    } else {
+        Err(Error::spec(format!(
+            "{field} must be in [0, 1), got {fraction}"
+        )))
+    }
+}
+
+impl Default for PretrainSettings {
+    fn default() -> Self {
+        Self {
+            epochs: 20,
+            patience: 3,
+            batch_size: 256,
+            batches_per_epoch: 0,
+            lr: 1e-3,
+            adam: AdamSettings::default(),
+            true_state_probability: 0.5,
+            validation_pairs: 20_000,
+        }
+    }
+}
+
+/// Where a pretraining went and how it ended.
+#[derive(Clone, Debug)]
+pub struct PretrainOutcome {
+    /// The folder with the checkpoint.
+    pub dir: PathBuf,
+    /// Its summary.
+    pub summary: PretrainSummary,
+}
+
+impl PretrainSpec {
+    /// Parses a pretraining spec; `origin` names the file in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
+        let spec: PretrainSpec =
+            deer_core::spec_file::parse(text, origin, &["model", "train"], &[])?;
+        spec.validate()
+            .map_err(|e| Error::spec(format!("{origin}: {e}")))?;
+        Ok(spec)
+    }
+
+    /// Reads and parses a pretraining spec file.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::spec(format!("cannot read the spec {}: {e}", path.display())))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<()> {
+        if self.dataset.is_some() == self.collect.is_some() {
+            return Err(Error::spec(
+                "give the pretraining data as either `dataset` (a trajectory file) or \
+                 `[collect]` (a dataset spec), not both or neither",
+            ));
+        }
+        self.model.0.validate()?;
+        if self.max_delay == 0 {
+            return Err(Error::spec("max_delay must be at least 1"));
+        }
+        validate_fraction("validation_fraction", self.validation_fraction)?;
+        self.train.validate("[train]")
+    }
+
+    /// The output folder's name, e.g. `pendulum-mimic__k256__d8__s0` (the model's label) (`collected__...` for
+    /// a `[collect]` dataset).
+    pub fn name(&self) -> String {
+        let stem = self
+            .dataset
+            .as_ref()
+            .and_then(|d| d.file_stem())
+            .map_or_else(|| "collected".into(), |s| s.to_string_lossy().into_owned());
+        format!(
+            "{stem}__{}__d{}__s{}",
+            self.model.0.label(),
+            self.max_delay,
+            self.seed
+        )
+    }
+
+    /// The spec as TOML, which keys its artifact.
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self)
+            .map_err(|e| Error::Other(format!("cannot write the pretraining spec as TOML: {e}")))
+    }
+
+    /// The trajectory file: `dataset`, or the `[collect]` dataset's artifact (collected if
+    /// missing).
+    fn dataset_path(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
+        match (&self.dataset, &self.collect) {
+            (Some(path), _) => Ok(path.clone()),
+            (None, Some(collect)) => collect.build_artifact(store, progress),
+            (None, None) => Err(Error::spec(
+                "a pretraining spec needs `dataset` or `[collect]`",
+            )),
+        }
+    }
+
+    /// Pretrains into a fresh folder under `out_dir` (a `[collect]` dataset comes from, or
+    /// goes into, `store`).
+    pub fn run(
+        &self,
+        out_dir: &Path,
+        store: &ArtifactStore,
+        progress: bool,
+    ) -> Result<PretrainOutcome> {
+        let dataset = self.dataset_path(store, progress)?;
+        let data = Trajectories::load(&dataset)?;
+        let dir = RunDir::create(out_dir, &self.name())?;
+        let summary = self.train_into(dir.path(), data, &dataset, progress)?;
+        Ok(PretrainOutcome {
+            dir: dir.path().to_path_buf(),
+            summary,
+        })
+    }
+
+    /// The pretrained checkpoint as a cached artifact of `store` (pretrained, and its data
+    /// collected, if missing): its folder.
+    pub fn build_artifact(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
+        let spec = self.to_toml()?;
+        let bar = Progress::new(1, progress);
+        store.get_or_build(ARTIFACT_KIND, &spec, "pretrained seq2seq", &bar, |dir| {
+            let dataset = self.dataset_path(store, progress)?;
+            let data = Trajectories::load(&dataset)?;
+            self.train_into(dir, data, &dataset, progress).map(|_| ())
+        })
+    }
+
+    /// The artifact folder of this pretraining, if it was built.
+    pub fn built_artifact(&self, store: &ArtifactStore) -> Result<Option<PathBuf>> {
+        Ok(store.built(ARTIFACT_KIND, &self.to_toml()?))
+    }
+
+    /// Pretrains on `data` (read from `dataset`) and writes everything into `dir`, which
+    /// exists; the checkpoint last.
+    fn train_into(
+        &self,
+        dir: &Path,
+        data: Trajectories,
+        dataset_path: &Path,
+        progress: bool,
+    ) -> Result<PretrainSummary> {
+        let dataset = InfoStateDataset::new(
+            data,
+            self.max_delay,
+            self.validation_fraction,
+            deer_core::rng::derive_seed(self.seed, "split"),
+        )?;
+        if dataset.train().is_empty() {
+            return Err(Error::spec(format!(
+                "{} has no training pair (episodes too short, or all held out)",
+                dataset_path.display()
+            )));
+        }
+        RunDir::write_atomic(&dir.join("spec.toml"), self.to_toml()?.as_bytes())?;
+        let mut metrics = MetricsWriter::create(&dir.join("metrics.csv"))?;
+        let data = dataset.trajectories();
+        let (state_dim, action_dim) = (data.obs_dim(), data.action_dim());
+        let model = self.model.0.build(
+            state_dim,
+            action_dim,
+            deer_core::rng::derive_seed(self.seed, "init"),
+        )?;
+        let (best, summary) = fit(
+            model,
+            &dataset,
+            &self.train,
+            self.seed,
+            Some(&mut metrics),
+            progress,
+        )?;
+        metrics.flush()?;
+        let json = serde_json::to_vec_pretty(&summary).map_err(|e| Error::Other(e.to_string()))?;
+        RunDir::write_atomic(&dir.join("summary.json"), &json)?;
+        let info = ModelInfo {
+            state_dim,
+            action_dim,
+            max_delay: self.max_delay,
+            model: self.model.clone(),
+        };
+        info.save(best.as_ref(), dir)?;
+        Ok(summary)
+    }
+}

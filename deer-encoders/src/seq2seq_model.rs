@@ -1,0 +1,199 @@
+//! The model a seq2seq encoder runs: [`Seq2SeqModel`], which `deer pretrain` and
+//! online-DEER's refits train and the `gru_seq2seq`, `predicted_state` and
+//! `online_seq2seq` encoders run; and [`Seq2SeqModelSpec`], the plugin that builds one (the
+//! `[model]` table of a pretraining spec, its `type` naming the plugin).
+//!
+//! Built in: `gru` (DEER's GRU seq2seq, [`crate::gru_model`], on deer-nn's fast path). A
+//! model of one's own is written on deer-nn's autodiff path (burn: a forward pass and
+//! `backward()`, no gradient by hand) and registered with `#[typetag::serde(name = ...)]`
+//! on its spec plus `deer_core::register_plugin!(Model, ...)`; the plugin example's
+//! `mean_action` model is one.
+//!
+//! The contract, step by step:
+//! * training: [`Seq2SeqModel::reset_optimizer`] at the start of a fit, then
+//!   [`Seq2SeqModel::train_step`] per batch (one optimiser step on the masked MSE) and
+//!   [`Seq2SeqModel::row_errors`] for validation (the decoder fed its own predictions);
+//! * online: the encoder states of an information state `(s, a_1..a_z)` are built by
+//!   [`Seq2SeqModel::start`] and one [`Seq2SeqModel::push_action`] per action, each
+//!   appending one state of [`Seq2SeqModel::representation_dim`] values; the
+//!   representation is the last state; [`Seq2SeqModel::predict_last`] is `ŝ_{t+z}`;
+//! * the checkpoint: [`Seq2SeqModel::save`] / [`Seq2SeqModel::load`] (weights; a fit
+//!   always starts with a fresh optimiser).
+
+use std::fmt::Debug;
+use std::path::Path;
+
+use deer_core::registry::{self, PluginKind};
+use deer_core::{Error, Result};
+use deer_nn::AdamSettings;
+use deer_nn::seq2seq::Seq2SeqBatch;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+/// A trainable seq2seq model of information states. See the module doc for the order
+/// in which its methods are called.
+pub trait Seq2SeqModel: Send {
+    /// Values per state.
+    fn state_dim(&self) -> usize;
+
+    /// Values per action.
+    fn action_dim(&self) -> usize;
+
+    /// The length of each encoder state, and so of the representation.
+    fn representation_dim(&self) -> usize;
+
+    /// A copy (the best epoch's weights are kept as one).
+    fn clone_model(&self) -> Box<dyn Seq2SeqModel>;
+
+    /// Forgets the optimiser's state: the next [`Seq2SeqModel::train_step`] is a fresh
+    /// optimiser's first.
+    fn reset_optimizer(&mut self);
+
+    /// One optimiser step (learning rate `lr`, Adam's `adam` settings) on the mean of the
+    /// squared errors of `batch`'s predicted states over each pair's real steps (its
+    /// delay; padding masked); returns that loss before the step. `feed` is the teacher
+    /// forcing: `[B, L]` row-major in the batch's row order (`L` the batch's longest
+    /// delay), 1 where step `i > 0` of a row is fed the true previous state, 0 where it is
+    /// fed the model's own prediction (column 0 unused).
+    fn train_step(
+        &mut self,
+        batch: &Seq2SeqBatch,
+        feed: &[f32],
+        lr: f64,
+        adam: &AdamSettings,
+    ) -> Result<f64>;
+
+    /// Each pair's mean squared error over its own real steps, the decoder fed its own
+    /// predictions (0 for a pair of delay 0).
+    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>>;
+
+    /// Clears `states` and writes the first encoder state of a received `state`.
+    fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()>;
+
+    /// Appends the encoder state after one more `action` to `states`.
+    fn push_action(&mut self, action: &[f32], states: &mut Vec<f32>) -> Result<()>;
+
+    /// The prediction of the current state `ŝ_{t+z}` from the encoder states of an
+    /// information state with `z ≥ 1` actions.
+    fn predict_last(&mut self, states: &[f32]) -> Result<Vec<f32>>;
+
+    /// Writes the weights to `path` (a safetensors file).
+    fn save(&self, path: &Path) -> Result<()>;
+
+    /// Reads what [`Seq2SeqModel::save`] wrote into this model, built from the same spec
+    /// and sizes.
+    fn load(&mut self, path: &Path) -> Result<()>;
+}
+
+/// A model's spec: its sizes and choices, from the `[model]` table (`type` names it).
+#[typetag::serde(tag = "type")]
+pub trait Seq2SeqModelSpec: Debug + Send + Sync {
+    /// Checks the fields, naming the bad one.
+    fn validate(&self) -> Result<()>;
+
+    /// A model for `state_dim`-d states and `action_dim`-d actions, initialised from
+    /// `seed`.
+    fn build(
+        &self,
+        state_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Result<Box<dyn Seq2SeqModel>>;
+
+    /// A short label for folder names, e.g. `k256` (default: the type's name).
+    fn label(&self) -> String {
+        self.typetag_name().to_string()
+    }
+
+    /// A copy.
+    fn clone_spec(&self) -> Box<dyn Seq2SeqModelSpec>;
+}
+
+/// The model a spec's `[model]` table names; without a `type`, the built-in `gru` (so
+/// specs written before models were plugins read as they did).
+#[derive(Debug)]
+pub struct ModelSpec(pub Box<dyn Seq2SeqModelSpec>);
+
+/// The model of a `[model]` table without `type`.
+pub const DEFAULT_MODEL: &str = "gru";
+
+impl ModelSpec {
+    /// The spec of `value` (a `[model]` table), checking its `type` against the registry
+    /// ("unknown model `gr`; did you mean `gru`?").
+    pub fn from_value(mut value: toml::Value) -> std::result::Result<Self, String> {
+        let found = value.type_str();
+        let table = value
+            .as_table_mut()
+            .ok_or_else(|| format!("`model` must be a table, found {found}"))?;
+        let name = match table.get("type") {
+            None => {
+                table.insert("type".into(), toml::Value::String(DEFAULT_MODEL.into()));
+                DEFAULT_MODEL.to_string()
+            }
+            Some(toml::Value::String(name)) => name.clone(),
+            Some(other) => {
+                return Err(format!(
+                    "`model.type` must be a string naming a model, found {}",
+                    other.type_str()
+                ));
+            }
+        };
+        registry::check_known(PluginKind::Model, &name)?;
+        value
+            .try_into::<Box<dyn Seq2SeqModelSpec>>()
+            .map(Self)
+            .map_err(|e| format!("in [model] (`{name}`): {}", e.to_string().trim_end()))
+    }
+}
+
+impl Default for ModelSpec {
+    fn default() -> Self {
+        Self(Box::new(crate::gru_model::GruModelSpec::default()))
+    }
+}
+
+impl Clone for ModelSpec {
+    fn clone(&self) -> Self {
+        Self(self.0.clone_spec())
+    }
+}
+
+impl Serialize for ModelSpec {
+    fn serialize<S: Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        self.0.serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelSpec {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        let value = toml::Value::deserialize(deserializer)?;
+        Self::from_value(value).map_err(serde::de::Error::custom)
+    }
+}
+
+/// Checks that every registered model deserializes through typetag under its name (and
+/// so was linked in); returns the names that do not.
+pub fn check_registry() -> std::result::Result<(), Vec<String>> {
+    let missing: Vec<String> = registry::names(PluginKind::Model)
+        .into_iter()
+        .filter(|name| {
+            let mut table = toml::Table::new();
+            table.insert("type".into(), toml::Value::String((*name).into()));
+            toml::Value::Table(table)
+                .try_into::<Box<dyn Seq2SeqModelSpec>>()
+                .is_err_and(|e| e.to_string().contains("unknown variant"))
+        })
+        .map(|name| format!("model `{name}`"))
+        .collect();
+    if missing.is_empty() {
+        Ok(())
+    } else {
+        Err(missing)
+    }
+}
+
+/// An error for a model's input of the wrong size.
+pub fn size_error(what: &str, expected: usize, got: usize) -> Error {
+    Error::Space(format!(
+        "the seq2seq model takes {expected}-value {what}s; it got {got} values"
+    ))
+}

@@ -1,0 +1,109 @@
+//! The online encoder's arithmetic: one information state at a time, incrementally. The
+//! caller keeps the encoder states `h_1, h_2, …` of the last information state, so one
+//! more action costs one GRU step ([`Seq2Seq::push_action`]). Each step is the training
+//! pass's own ([`Seq2Seq::forward`]'s encoder steps, for one row), and the prediction is
+//! its decoder.
+
+use super::StepMajorBatch;
+use super::forward::EncoderScratch;
+use super::gru::Gates;
+use super::{Seq2Seq, Seq2SeqBatch, Seq2SeqTape};
+
+/// The buffers of the online steps, reused from one information state to the next.
+#[derive(Clone, Debug, Default)]
+pub struct OnlineScratch {
+    e: Vec<f32>,
+    gi: Vec<f32>,
+    gh: Vec<f32>,
+    zeros: Vec<f32>,
+    gates: Gates,
+    tape: Seq2SeqTape,
+}
+
+impl OnlineScratch {
+    fn fit(&mut self, net: &Seq2Seq) {
+        let (h, e) = (net.hidden, net.embedding);
+        self.e.resize(e, 0.0);
+        self.gi.resize(3 * h, 0.0);
+        self.gh.resize(3 * h, 0.0);
+        self.zeros.clear();
+        self.zeros.resize(h, 0.0);
+        self.gates.resize(h);
+    }
+
+    fn encoder(&mut self) -> EncoderScratch<'_> {
+        EncoderScratch {
+            e: &mut self.e,
+            gi: &mut self.gi,
+            gh: &mut self.gh,
+            zeros: &self.zeros,
+            gates: &mut self.gates,
+            at: 0,
+        }
+    }
+}
+
+impl Seq2Seq {
+    /// Starts the encoder states over from a received state: `states = [h_1]`,
+    /// `h_1 = GRU_en(MLP_S1(s), 0)`.
+    ///
+    /// # Panics
+    /// If `state` does not hold [`Seq2Seq::state_dim`] values.
+    pub fn start(&self, state: &[f32], states: &mut Vec<f32>, scratch: &mut OnlineScratch) {
+        assert_eq!(state.len(), self.state_dim, "Seq2Seq::start: state size");
+        scratch.fit(self);
+        states.clear();
+        states.resize(self.hidden, 0.0);
+        self.encoder_first(state, 1, states, scratch.encoder());
+    }
+
+    /// Appends `h_{i+1} = GRU_en(MLP_A(a), h_i)` to `states` (`h_1 .. h_i`, `[i, K1]`) for
+    /// one more action `a`.
+    ///
+    /// # Panics
+    /// If `states` holds no state or `action` does not hold [`Seq2Seq::action_dim`]
+    /// values.
+    pub fn push_action(&self, action: &[f32], states: &mut Vec<f32>, scratch: &mut OnlineScratch) {
+        let h = self.hidden;
+        let n = states.len();
+        assert!(n >= h, "Seq2Seq::push_action before start");
+        assert_eq!(
+            action.len(),
+            self.action_dim,
+            "Seq2Seq::push_action: action size"
+        );
+        scratch.fit(self);
+        states.resize(n + h, 0.0);
+        let (done, out) = states.split_at_mut(n);
+        self.encoder_step(action, &done[n - h..], 1, out, scratch.encoder());
+    }
+
+    /// `ŝ_{t+z}`: the decoder's last prediction from the encoder states `h_1 .. h_{z+1}`
+    /// (`[z + 1, K1]`, `z ≥ 1`), fed its own predictions, as nothing true is known online.
+    ///
+    /// # Panics
+    /// If `states` holds fewer than two states.
+    pub fn predict_last(&self, states: &[f32], scratch: &mut OnlineScratch) -> Vec<f32> {
+        let z = (states.len() / self.hidden.max(1)).saturating_sub(1);
+        assert!(z >= 1, "Seq2Seq::predict_last needs at least one action");
+        let (s, a) = (self.state_dim, self.action_dim);
+        // A one-row batch: fed nothing true, the decoder reads its delay and no target;
+        // its encoder states are the ones given.
+        let batch = Seq2SeqBatch {
+            states: vec![0.0; s],
+            actions: vec![0.0; z * a],
+            targets: vec![0.0; z * s],
+            delays: vec![z],
+            max_delay: z,
+            state_dim: s,
+            action_dim: a,
+        };
+        let input = StepMajorBatch::new(&batch, &vec![0.0; z]);
+        let tape = &mut scratch.tape;
+        tape.enc_h.clear();
+        tape.enc_h
+            .extend_from_slice(&states[..(z + 1) * self.hidden]);
+        self.decode(&input, tape);
+        tape.predictions[(z - 1) * s..z * s].to_vec()
+    }
+}
