@@ -15,6 +15,7 @@ use clap::{Parser, Subcommand};
 use crate::env_tools;
 use crate::registry::{self, PluginKind};
 use crate::run_dir::RunStatus;
+use crate::spec_file::SpecKind;
 use crate::trace;
 use crate::trainer::{self, TrainOptions};
 use crate::{Error, RunSpec};
@@ -626,25 +627,35 @@ fn write_line(out: &mut impl Write, line: &str) -> crate::Result<bool> {
     }
 }
 
-/// What kind of spec a file holds, by its top-level keys: a dataset spec has `sources`, a
-/// pretraining spec `dataset` or `collect`; anything else is read as a run spec.
-fn spec_kind(path: &Path) -> crate::Result<&'static str> {
+/// What kind of spec a file holds: the `kind = "..."` it declares; a file that declares
+/// none (written before specs declared their kind) is read by its top-level keys, a dataset
+/// spec having `sources`, a pretraining spec `dataset` or `collect`, a run spec neither.
+fn spec_kind(path: &Path) -> crate::Result<SpecKind> {
+    let origin = path.display().to_string();
     let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::spec(format!("cannot read the spec {}: {e}", path.display())))?;
-    let root: toml::Table = toml::from_str(&text).unwrap_or_default();
+        .map_err(|e| Error::spec(format!("cannot read the spec {origin}: {e}")))?;
+    if let Some(kind) = crate::spec_file::declared_kind(&text, &origin)? {
+        return Ok(kind);
+    }
+    let root: toml::Table = toml::from_str(&text).map_err(|e| {
+        Error::spec(format!(
+            "{origin}: invalid TOML: {}",
+            e.to_string().trim_end()
+        ))
+    })?;
     Ok(if root.contains_key("sources") {
-        "dataset"
+        SpecKind::Dataset
     } else if root.contains_key("dataset") || root.contains_key("collect") {
-        "pretrain"
+        SpecKind::Pretrain
     } else {
-        "run"
+        SpecKind::Run
     })
 }
 
 fn check(path: &Path) -> crate::Result<()> {
     let origin = path.display().to_string();
     match spec_kind(path)? {
-        "dataset" => {
+        SpecKind::Dataset => {
             let spec = crate::DatasetSpec::from_file(path)?;
             let sources: Vec<String> = spec.sources.iter().map(|s| s.describe()).collect();
             return print_lines([
@@ -656,7 +667,7 @@ fn check(path: &Path) -> crate::Result<()> {
                 ),
             ]);
         }
-        "pretrain" => {
+        SpecKind::Pretrain => {
             let spec = crate::encoders::pretrain::PretrainSpec::from_file(path)?;
             return print_lines([
                 format!("ok: {origin}"),
@@ -670,7 +681,7 @@ fn check(path: &Path) -> crate::Result<()> {
                 format!("resolved spec:\n{}", spec.to_toml()?),
             ]);
         }
-        _ => {}
+        SpecKind::Run => {}
     }
     let spec = RunSpec::from_file(path)?;
     let missing = spec

@@ -41,10 +41,12 @@ fn every_builtin_plugin_is_registered() {
             ],
         ),
         (PluginKind::Agent, vec!["random", "sac"]),
+        (PluginKind::Model, vec!["gru"]),
     ];
     for (kind, names) in expected {
         assert_eq!(registry::names(kind), names, "{kind} plugins");
     }
     deer::spec::check_registry().unwrap();
+    deer::encoders::seq2seq_model::check_registry().unwrap();
     assert!(registry::plugins().iter().all(|p| !p.doc.is_empty()));
 }

@@ -126,8 +126,13 @@ impl SourceSpec {
 impl DatasetSpec {
     /// Parses a dataset spec; `origin` names the file in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
-        let spec: DatasetSpec =
-            spec_file::parse(text, origin, &[], &[(Some("env"), PluginKind::Env)])?;
+        let spec: DatasetSpec = spec_file::parse(
+            text,
+            origin,
+            spec_file::SpecKind::Dataset,
+            &[],
+            &[(Some("env"), PluginKind::Env)],
+        )?;
         if spec.sources.is_empty() {
             return Err(Error::spec(format!(
                 "{origin}: a dataset needs at least one [[sources]] table"

@@ -197,6 +197,7 @@ impl RunSpec {
         let spec: RunSpec = spec_file::parse(
             text,
             origin,
+            spec_file::SpecKind::Run,
             &["train", "eval"],
             &[
                 (Some("env"), PluginKind::Env),

@@ -10,16 +10,111 @@ use serde::de::DeserializeOwned;
 use crate::error::{Error, Result};
 use crate::registry::{self, PluginKind};
 
+/// The kinds of spec file. A file declares its kind with a top-level `kind = "run"`,
+/// `"dataset"` or `"pretrain"`; commands that take several kinds (`deer check`) read it
+/// from there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpecKind {
+    /// A run spec (`deer run`).
+    Run,
+    /// A dataset spec (`deer collect`).
+    Dataset,
+    /// A pretraining spec (`deer pretrain`).
+    Pretrain,
+}
+
+impl SpecKind {
+    /// Every kind.
+    pub const ALL: [SpecKind; 3] = [Self::Run, Self::Dataset, Self::Pretrain];
+
+    /// The name a file declares (`kind = "run"`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Run => "run",
+            Self::Dataset => "dataset",
+            Self::Pretrain => "pretrain",
+        }
+    }
+}
+
+/// The kind `text` declares with a top-level `kind = "..."`, if it declares one; an error
+/// for TOML that does not parse or a `kind` that names no kind.
+pub fn declared_kind(text: &str, origin: &str) -> Result<Option<SpecKind>> {
+    let root: toml::Table = toml::from_str(text).map_err(|e| {
+        Error::spec(format!(
+            "{origin}: invalid TOML: {}",
+            e.to_string().trim_end()
+        ))
+    })?;
+    kind_of(&root, origin)
+}
+
+fn kind_of(root: &toml::Table, origin: &str) -> Result<Option<SpecKind>> {
+    let names = || {
+        SpecKind::ALL
+            .iter()
+            .map(|k| format!("\"{}\"", k.as_str()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match root.get("kind") {
+        None => Ok(None),
+        Some(toml::Value::String(name)) => SpecKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == name)
+            .map(Some)
+            .ok_or_else(|| {
+                let hint = crate::registry::suggest(name, SpecKind::ALL.iter().map(|k| k.as_str()))
+                    .map(|s| format!(" (did you mean \"{s}\"?)"))
+                    .unwrap_or_default();
+                Error::spec(format!(
+                    "{origin}: unknown spec kind = \"{name}\"{hint}; one of {}",
+                    names()
+                ))
+            }),
+        Some(other) => Err(Error::spec(format!(
+            "{origin}: `kind` must be a string, one of {}, found {}",
+            names(),
+            with_article(other.type_str())
+        ))),
+    }
+}
+
+/// `text` with its top-level `kind = ...` line blanked (same length, so toml's positions
+/// still point into `text`).
+fn without_kind_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut top_level = true;
+    for line in text.split_inclusive('\n') {
+        let trimmed = line.trim_start();
+        if trimmed.starts_with('[') {
+            top_level = false;
+        }
+        let is_kind = top_level
+            && trimmed
+                .strip_prefix("kind")
+                .is_some_and(|rest| rest.trim_start().starts_with('='));
+        if is_kind {
+            out.extend(line.chars().map(|c| if c == '\n' { c } else { ' ' }));
+        } else {
+            out.push_str(line);
+        }
+    }
+    out
+}
+
 /// A plugin table to check before deserializing: its key in the file (`None` for a
 /// file that is itself one plugin table) and its kind.
 pub type PluginTable<'a> = (Option<&'a str>, PluginKind);
 
-/// Parses `text` (from `origin`, a path or name used in messages) into `T`, checking first
-/// that each key in `plain_tables` (if present) is a table, and the `type` of each listed
-/// plugin table.
+/// Parses `text` (from `origin`, a path or name used in messages) into `T`, a spec of
+/// `kind` (a `kind = ...` the file declares must be it; it is not one of `T`'s fields),
+/// checking first that each key in `plain_tables` (if present) is a table, and the `type`
+/// of each listed plugin table.
 pub fn parse<T: DeserializeOwned>(
     text: &str,
     origin: &str,
+    kind: SpecKind,
     plain_tables: &[&str],
     tables: &[PluginTable<'_>],
 ) -> Result<T> {
@@ -29,6 +124,21 @@ pub fn parse<T: DeserializeOwned>(
             e.to_string().trim_end()
         ))
     })?;
+    let stripped;
+    let text = match kind_of(&root, origin)? {
+        None => text,
+        Some(declared) if declared == kind => {
+            stripped = without_kind_line(text);
+            &stripped
+        }
+        Some(declared) => {
+            return Err(Error::spec(format!(
+                "{origin} declares kind = \"{}\", but this command takes a {} spec",
+                declared.as_str(),
+                kind.as_str()
+            )));
+        }
+    };
     for &key in plain_tables {
         if let Some(value) = root.get(key).filter(|v| !v.is_table()) {
             return Err(Error::spec(format!(

@@ -61,10 +61,22 @@ pub fn parse_delay_file(text: &str, origin: &str) -> Result<(Box<dyn DelaySpec>,
         ))
     })?;
     let section = if matches!(root.get("delay"), Some(toml::Value::Table(_))) {
-        spec_file::parse::<DelayOnly>(text, origin, &[], &[(Some("delay"), PluginKind::Delay)])?
-            .delay
+        spec_file::parse::<DelayOnly>(
+            text,
+            origin,
+            spec_file::SpecKind::Run,
+            &[],
+            &[(Some("delay"), PluginKind::Delay)],
+        )?
+        .delay
     } else {
-        spec_file::parse::<DelaySection>(text, origin, &[], &[(None, PluginKind::Delay)])?
+        spec_file::parse::<DelaySection>(
+            text,
+            origin,
+            spec_file::SpecKind::Run,
+            &[],
+            &[(None, PluginKind::Delay)],
+        )?
     };
     Ok((section.model, section.fill))
 }

@@ -2,15 +2,13 @@
 //! states, the same 300 random actions give bit-identical observations, rewards and flags.
 #![allow(clippy::unwrap_used)]
 
-/// Built without Python or MuJoCo there is no gymnasium to compare with: say so.
+/// Built without Python or MuJoCo there is no gymnasium to compare with: the test is
+/// ignored (so it counts as neither a pass nor a failure), with the reason.
 #[cfg(not(all(feature = "mujoco", feature = "python")))]
 #[test]
-fn skipped_without_python_and_mujoco() {
-    eprintln!(
-        "skipped: the cross-checks need the `mujoco` and `python` features (the defaults) \
-         and the project venv (scripts/setup-python)"
-    );
-}
+#[ignore = "the cross-checks need the `mujoco` and `python` features (the defaults) and the \
+            project venv (scripts/setup-python)"]
+fn cross_checks_need_python_and_mujoco() {}
 
 #[cfg(all(feature = "mujoco", feature = "python"))]
 mod cross_check {

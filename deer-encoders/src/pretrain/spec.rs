@@ -147,8 +147,13 @@ pub struct PretrainOutcome {
 impl PretrainSpec {
     /// Parses a pretraining spec; `origin` names the file in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
-        let spec: PretrainSpec =
-            deer_core::spec_file::parse(text, origin, &["model", "train"], &[])?;
+        let spec: PretrainSpec = deer_core::spec_file::parse(
+            text,
+            origin,
+            deer_core::spec_file::SpecKind::Pretrain,
+            &["model", "train"],
+            &[],
+        )?;
         spec.validate()
             .map_err(|e| Error::spec(format!("{origin}: {e}")))?;
         Ok(spec)

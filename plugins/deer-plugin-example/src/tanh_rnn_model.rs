@@ -1,0 +1,268 @@
+//! Model `tanh_rnn`: a seq2seq model of information states written on deer-nn's autodiff
+//! path (burn, through `deer::nn::burn`): a forward pass, `backward()` and Adam, with no
+//! gradient derived by hand. `deer pretrain` trains it and the `gru_seq2seq` encoder runs
+//! it, as they do the built-in GRU.
+//!
+//! ```text
+//! h_0 = tanh(W_s s + b_s)                      the received state
+//! h_i = tanh(W_h h_{i-1} + W_a a_i + b_h)       one more action
+//! ŝ_{t+i} = W_o h_i + b_o                       each state decodes the one it stands for
+//! ```
+//!
+//! The representation is `h_z`. Each state predicts its own step, so the decoder needs no
+//! previous state and the teacher forcing (`feed`) does not apply.
+//!
+//! ```toml
+//! [model]
+//! type = "tanh_rnn"
+//! hidden = 32
+//! ```
+
+use std::path::Path;
+
+// burn as deer re-exports it: no burn dependency of our own to pin, and `burn::` in scope
+// for its derive macros (`#[derive(Module)]` expands to `burn::module::...` paths).
+use burn::module::Module;
+use burn::nn::Linear;
+use burn::prelude::*;
+use burn::tensor::activation::tanh;
+use deer::encoders::{Seq2SeqModel, Seq2SeqModelSpec};
+use deer::nn::AdamSettings;
+use deer::nn::autodiff::{Adam, linear, matrix, params, plain_device, train_device, values};
+use deer::nn::burn;
+use deer::nn::init::linear_bound;
+use deer::nn::seq2seq::Seq2SeqBatch;
+use deer::{Error, Result};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The `format` tag of the model's weights file.
+const WEIGHTS_FORMAT: &str = "deer-example-tanh-rnn-v1";
+
+/// The `[model]` table of `tanh_rnn`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TanhRnnSpec {
+    /// The size of each state, and so of the representation (default 32).
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+}
+
+fn default_hidden() -> usize {
+    32
+}
+
+#[typetag::serde(name = "tanh_rnn")]
+impl Seq2SeqModelSpec for TanhRnnSpec {
+    fn validate(&self) -> Result<()> {
+        if (1..=4096).contains(&self.hidden) {
+            Ok(())
+        } else {
+            Err(Error::spec(format!(
+                "tanh_rnn: hidden must be in 1..=4096, got {}",
+                self.hidden
+            )))
+        }
+    }
+
+    fn build(
+        &self,
+        state_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Result<Box<dyn Seq2SeqModel>> {
+        self.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let device = train_device();
+        let h = self.hidden;
+        let mut layer =
+            |fan_in, fan_out| linear(fan_in, fan_out, linear_bound(fan_in), &mut rng, &device);
+        let net = TanhRnn {
+            state: layer(state_dim, h),
+            hidden: layer(h, h),
+            action: layer(action_dim, h),
+            output: layer(h, state_dim),
+        };
+        Ok(Box::new(TanhRnnModel {
+            net,
+            adam: Adam::default(),
+            state_dim,
+            action_dim,
+            hidden: h,
+        }))
+    }
+
+    fn label(&self) -> String {
+        format!("rnn{}", self.hidden)
+    }
+
+    fn clone_spec(&self) -> Box<dyn Seq2SeqModelSpec> {
+        Box::new(self.clone())
+    }
+}
+
+deer::register_plugin!(
+    Model,
+    "tanh_rnn",
+    "example: a tanh RNN on deer-nn's autodiff path whose every state decodes its own step (`hidden`)"
+);
+
+/// The network, a burn module (parameters named by field: `state.weight`, …).
+#[derive(Module, Debug)]
+pub struct TanhRnn {
+    state: Linear,
+    hidden: Linear,
+    action: Linear,
+    output: Linear,
+}
+
+impl TanhRnn {
+    fn first(&self, states: Tensor<2>) -> Tensor<2> {
+        tanh(self.state.forward(states))
+    }
+
+    fn next(&self, h: Tensor<2>, actions: Tensor<2>) -> Tensor<2> {
+        tanh(self.hidden.forward(h) + self.action.forward(actions))
+    }
+
+    /// The predictions `[B, D, S]` of a padded batch.
+    fn predict(&self, batch: &Seq2SeqBatch, device: &Device) -> Tensor<3> {
+        let (n, d, a) = (batch.len(), batch.max_delay, batch.action_dim);
+        let actions =
+            Tensor::<3>::from_data(TensorData::new(batch.actions.clone(), [n, d, a]), device);
+        let mut h = self.first(matrix(batch.states.clone(), n, batch.state_dim, device));
+        let mut predictions = Vec::with_capacity(d);
+        for i in 0..d {
+            let action = actions.clone().narrow(1, i, 1).reshape([n, a]);
+            h = self.next(h, action);
+            predictions.push(self.output.forward(h.clone()));
+        }
+        Tensor::stack(predictions, 1)
+    }
+}
+
+/// `1` over each row's real steps, `[B, D, 1]`.
+fn step_mask(batch: &Seq2SeqBatch, device: &Device) -> Tensor<3> {
+    let d = batch.max_delay;
+    let mask: Vec<f32> = batch
+        .delays
+        .iter()
+        .flat_map(|&k| (0..d).map(move |i| if i < k { 1.0 } else { 0.0 }))
+        .collect();
+    Tensor::from_data(TensorData::new(mask, [batch.len(), d, 1]), device)
+}
+
+/// The model: the network on burn's autodiff device and its Adam.
+pub struct TanhRnnModel {
+    net: TanhRnn,
+    adam: Adam,
+    state_dim: usize,
+    action_dim: usize,
+    hidden: usize,
+}
+
+impl TanhRnnModel {
+    fn row(values: &[f32]) -> Tensor<2> {
+        matrix(values.to_vec(), 1, values.len(), &plain_device())
+    }
+}
+
+impl Seq2SeqModel for TanhRnnModel {
+    fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+
+    fn representation_dim(&self) -> usize {
+        self.hidden
+    }
+
+    fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
+        Box::new(Self {
+            net: self.net.clone().fork(&train_device()),
+            adam: Adam::default(),
+            state_dim: self.state_dim,
+            action_dim: self.action_dim,
+            hidden: self.hidden,
+        })
+    }
+
+    fn reset_optimizer(&mut self) {
+        self.adam = Adam::new(AdamSettings::default());
+    }
+
+    fn train_step(
+        &mut self,
+        batch: &Seq2SeqBatch,
+        _feed: &[f32],
+        lr: f64,
+        adam: &AdamSettings,
+    ) -> Result<f64> {
+        let device = train_device();
+        let predictions = self.net.predict(batch, &device);
+        let d = batch.max_delay;
+        let targets = Tensor::<3>::from_data(
+            TensorData::new(batch.targets.clone(), [batch.len(), d, batch.state_dim]),
+            &device,
+        );
+        let count = (batch.delays.iter().sum::<usize>() * batch.state_dim).max(1);
+        let loss = ((predictions - targets).square() * step_mask(batch, &device))
+            .sum()
+            .div_scalar(count as f32);
+        let value = values(loss.clone())?.first().copied().unwrap_or(f32::NAN);
+        self.adam.settings = *adam;
+        let net = self.net.clone();
+        self.net = self.adam.step(net, &loss.backward(), lr)?;
+        Ok(f64::from(value))
+    }
+
+    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>> {
+        let device = plain_device();
+        let predictions = values(self.net.valid().predict(batch, &device))?;
+        let (d, s) = (batch.max_delay, batch.state_dim);
+        Ok(batch
+            .delays
+            .iter()
+            .enumerate()
+            .map(|(b, &k)| {
+                let range = b * d * s..(b * d + k) * s;
+                let sum: f32 = predictions[range.clone()]
+                    .iter()
+                    .zip(&batch.targets[range])
+                    .map(|(p, t)| (p - t) * (p - t))
+                    .sum();
+                if k == 0 { 0.0 } else { sum / (k * s) as f32 }
+            })
+            .collect())
+    }
+
+    fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()> {
+        states.clear();
+        states.extend(values(self.net.valid().first(Self::row(state)))?);
+        Ok(())
+    }
+
+    fn push_action(&mut self, action: &[f32], states: &mut Vec<f32>) -> Result<()> {
+        let last = Self::row(&states[states.len() - self.hidden..]);
+        states.extend(values(self.net.valid().next(last, Self::row(action)))?);
+        Ok(())
+    }
+
+    fn predict_last(&mut self, states: &[f32]) -> Result<Vec<f32>> {
+        let last = Self::row(&states[states.len() - self.hidden..]);
+        values(self.net.valid().output.forward(last))
+    }
+
+    fn save(&self, path: &Path) -> Result<()> {
+        params::save(&self.net, path, WEIGHTS_FORMAT)
+    }
+
+    fn load(&mut self, path: &Path) -> Result<()> {
+        self.net = params::load(self.net.clone(), path, WEIGHTS_FORMAT)?;
+        Ok(())
+    }
+}
