@@ -199,12 +199,10 @@ impl Seq2SeqEncoder {
                 }
             }
         };
-        let a = info.action_dim;
-        while cache.actions.len() < info.actions.len() {
-            let k = cache.actions.len();
-            let action = &info.actions[k..k + a];
-            self.model.push_action(action, &mut cache.states)?;
-            cache.actions.extend_from_slice(action);
+        let new = &info.actions[cache.actions.len()..];
+        if !new.is_empty() {
+            self.model.push_actions(new, &mut cache.states)?;
+            cache.actions.extend_from_slice(new);
         }
         self.cache = Some(cache);
         Ok(())

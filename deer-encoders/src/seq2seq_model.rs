@@ -14,9 +14,9 @@
 //!   [`Seq2SeqModel::train_step`] per batch (one optimiser step on the masked MSE) and
 //!   [`Seq2SeqModel::row_errors`] for validation (the decoder fed its own predictions);
 //! * online: the encoder states of an information state `(s, a_1..a_z)` are built by
-//!   [`Seq2SeqModel::start`] and one [`Seq2SeqModel::push_action`] per action, each
-//!   appending one state of [`Seq2SeqModel::representation_dim`] values; the
-//!   representation is the last state; [`Seq2SeqModel::predict_last`] is `ŝ_{t+z}`;
+//!   [`Seq2SeqModel::start`] and [`Seq2SeqModel::push_actions`] (the actions since the
+//!   last call), each action appending one state of [`Seq2SeqModel::representation_dim`]
+//!   values; the representation is the last state; [`Seq2SeqModel::predict_last`] is `ŝ_{t+z}`;
 //! * the checkpoint: [`Seq2SeqModel::save`] / [`Seq2SeqModel::load`] (weights; a fit
 //!   always starts with a fresh optimiser).
 
@@ -69,8 +69,9 @@ pub trait Seq2SeqModel: Send {
     /// Clears `states` and writes the first encoder state of a received `state`.
     fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()>;
 
-    /// Appends the encoder state after one more `action` to `states`.
-    fn push_action(&mut self, action: &[f32], states: &mut Vec<f32>) -> Result<()>;
+    /// Appends to `states` the encoder state after each action of `actions` (one or more
+    /// actions of [`Seq2SeqModel::action_dim`] values, in order).
+    fn push_actions(&mut self, actions: &[f32], states: &mut Vec<f32>) -> Result<()>;
 
     /// The prediction of the current state `ŝ_{t+z}` from the encoder states of an
     /// information state with `z ≥ 1` actions.

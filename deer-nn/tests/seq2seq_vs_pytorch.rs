@@ -165,9 +165,9 @@ fn check_case(case: &str, attention: Attention, activation: EmbeddingActivation)
     assert_eq!(back, net);
 }
 
-/// The online encoder, one row at a time: `start` and one `push_action` per action give
-/// each row's representation; where the decoder was fed only its own predictions,
-/// `predict_last` gives the row's last prediction.
+/// The online encoder, one row at a time: `start` and `push_actions` (all actions at once,
+/// or one at a time) give each row's representation; where the decoder was fed only its
+/// own predictions, `predict_last` gives the row's last prediction.
 fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, feed: &[f32]) {
     let representation = data.get("representation").1;
     let (shape, predictions) = data.get("predictions");
@@ -177,15 +177,19 @@ fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, fe
     let mut states = Vec::new();
     let mut predicted = 0;
     for (b, &delay) in batch.delays.iter().enumerate() {
-        net.start(
-            &batch.states[b * STATE..(b + 1) * STATE],
-            &mut states,
-            &mut scratch,
-        );
-        for i in 0..delay {
-            let at = (b * d + i) * ACTION;
-            net.push_action(&batch.actions[at..at + ACTION], &mut states, &mut scratch);
+        let state = &batch.states[b * STATE..(b + 1) * STATE];
+        let actions = &batch.actions[b * d * ACTION..(b * d + delay) * ACTION];
+        net.start(state, &mut states, &mut scratch);
+        let mut one_by_one = states.clone();
+        net.push_actions(actions, &mut states, &mut scratch);
+        for action in actions.chunks_exact(ACTION) {
+            net.push_actions(action, &mut one_by_one, &mut scratch);
         }
+        assert_close(
+            &format!("{case}: row {b} one action at a time"),
+            &one_by_one,
+            &states,
+        );
         assert_close(
             &format!("{case}: online representation of row {b}"),
             &states[delay * h..],

@@ -147,16 +147,17 @@ impl Seq2SeqModel for GruModel {
         Ok(())
     }
 
-    fn push_action(&mut self, action: &[f32], states: &mut Vec<f32>) -> Result<()> {
-        if action.len() != self.net.action_dim() {
-            return Err(size_error("action", self.net.action_dim(), action.len()));
+    fn push_actions(&mut self, actions: &[f32], states: &mut Vec<f32>) -> Result<()> {
+        let a = self.net.action_dim();
+        if a == 0 || !actions.len().is_multiple_of(a) {
+            return Err(size_error("action", a, actions.len()));
         }
         if states.len() < self.net.hidden_size() {
             return Err(deer_core::Error::Other(
                 "the seq2seq model was given an action before a state".into(),
             ));
         }
-        self.net.push_action(action, states, &mut self.scratch);
+        self.net.push_actions(actions, states, &mut self.scratch);
         Ok(())
     }
 

@@ -63,3 +63,58 @@ impl ModelInfo {
         Ok((info, model))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use deer_nn::seq2seq::{Seq2SeqBatch, Seq2SeqConfig};
+
+    use super::*;
+    use crate::gru_model::GruModelSpec;
+    use crate::seq2seq_model::Seq2SeqModelSpec;
+
+    #[test]
+    fn a_checkpoint_reloads_the_same_model_and_an_untyped_one_is_a_gru() {
+        let config = Seq2SeqConfig {
+            hidden: 4,
+            embedding: 3,
+            ..Seq2SeqConfig::default()
+        };
+        let model = GruModelSpec(config.clone()).build(2, 1, 9).unwrap();
+        let info = ModelInfo {
+            state_dim: 2,
+            action_dim: 1,
+            max_delay: 2,
+            model: ModelSpec(Box::new(GruModelSpec(config))),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        info.save(model.as_ref(), dir.path()).unwrap();
+        let text = std::fs::read_to_string(dir.path().join(MODEL_INFO_FILE)).unwrap();
+        assert!(text.contains("type = \"gru\""), "{text}");
+        let (back, mut loaded) = ModelInfo::load(dir.path()).unwrap();
+        assert_eq!(back.max_delay, 2);
+        let batch = Seq2SeqBatch {
+            states: vec![0.3, -0.2],
+            actions: vec![0.5, -0.5],
+            targets: vec![0.1, 0.2, 0.3, 0.4],
+            delays: vec![2],
+            max_delay: 2,
+            state_dim: 2,
+            action_dim: 1,
+        };
+        let mut original = model;
+        assert_eq!(
+            loaded.row_errors(&batch).unwrap(),
+            original.row_errors(&batch).unwrap()
+        );
+        // A model.toml written before models were plugins names no type: a GRU.
+        let untyped = text.replace("type = \"gru\"\n", "");
+        std::fs::write(dir.path().join(MODEL_INFO_FILE), untyped).unwrap();
+        let (old, _) = ModelInfo::load(dir.path()).unwrap();
+        assert_eq!(old.model.0.typetag_name(), "gru");
+        // A folder whose weights never landed is no checkpoint.
+        std::fs::remove_file(dir.path().join(MODEL_FILE)).unwrap();
+        assert!(ModelInfo::load(dir.path()).is_err());
+    }
+}

@@ -302,3 +302,46 @@ impl PretrainSpec {
         Ok(summary)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<PretrainSpec> {
+        PretrainSpec::from_toml_str(text, "p.toml")
+    }
+
+    #[test]
+    fn the_model_table_names_its_type_with_gru_the_default() {
+        let spec = parse("dataset = \"d.safetensors\"\n[model]\nhidden = 16\n")
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(spec.model.0.typetag_name(), "gru");
+        assert_eq!(spec.name(), "d__k16__d8__s0");
+        let typo = parse("dataset = \"d.safetensors\"\n[model]\ntype = \"gruu\"\n").err();
+        let message = typo.map(|e| e.to_string()).unwrap_or_default();
+        assert!(message.contains("did you mean `gru`?"), "{message}");
+        let field = parse("dataset = \"d.safetensors\"\n[model]\nhiden = 16\n").err();
+        let message = field.map(|e| e.to_string()).unwrap_or_default();
+        assert!(message.contains("hiden"), "{message}");
+    }
+
+    #[test]
+    fn a_declared_kind_must_be_this_one_and_settings_are_checked() {
+        let ok = "kind = \"pretrain\"\ndataset = \"d.safetensors\"\n";
+        assert!(parse(ok).is_ok());
+        let run = parse("kind = \"run\"\ndataset = \"d.safetensors\"\n").err();
+        let message = run.map(|e| e.to_string()).unwrap_or_default();
+        assert!(message.contains("takes a pretrain spec"), "{message}");
+        for bad in [
+            "[train]\nbatch_size = 0",
+            "[train]\nlr = -1.0",
+            "[train]\ntrue_state_probability = 1.5",
+            "validation_fraction = 1.0",
+            "max_delay = 0",
+        ] {
+            let text = format!("dataset = \"d.safetensors\"\n{bad}\n");
+            let err = parse(&text).err();
+            assert!(err.as_ref().is_some_and(Error::is_usage), "{bad}: {err:?}");
+        }
+    }
+}

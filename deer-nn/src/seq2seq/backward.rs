@@ -271,3 +271,51 @@ impl Seq2Seq {
         self.weight_grad(grads, Layer::StateEmbedding, &input.states, d_e_s, n);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+    use crate::seq2seq::input::tests::mixed_batch;
+    use crate::seq2seq::{Attention, Seq2SeqConfig};
+
+    /// Every parameter's gradient against central differences of the loss, for both
+    /// attention scores (no ReLU, whose kinks central differences straddle).
+    #[test]
+    fn gradients_match_central_differences() {
+        for attention in [Attention::Dot, Attention::ScaledDot] {
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let config = Seq2SeqConfig {
+                hidden: 3,
+                embedding: 2,
+                attention,
+                embedding_activation: EmbeddingActivation::None,
+            };
+            let mut net = config.init(2, 1, &mut rng);
+            let (batch, feed) = mixed_batch(&mut rng);
+            let input = StepMajorBatch::new(&batch, &feed);
+            let mut tape = Seq2SeqTape::default();
+            net.forward(&input, &mut tape);
+            let mut grads = vec![0.0; net.params().len()];
+            net.backward(&input, &mut tape, 1.0, &mut grads);
+            let eps = 1e-2f32;
+            for k in 0..net.params().len() {
+                let theta = net.params()[k];
+                net.params_mut()[k] = theta + eps;
+                let up = net.forward(&input, &mut tape);
+                net.params_mut()[k] = theta - eps;
+                let down = net.forward(&input, &mut tape);
+                net.params_mut()[k] = theta;
+                let numeric = ((up - down) / (2.0 * f64::from(eps))) as f32;
+                let analytic = grads[k];
+                assert!(
+                    (numeric - analytic).abs() <= 2e-3 + 2e-2 * analytic.abs(),
+                    "{attention:?}, parameter {k}: numeric {numeric} vs analytic {analytic}"
+                );
+            }
+            assert!(grads.iter().filter(|g| g.abs() > 1e-6).count() > grads.len() / 2);
+        }
+    }
+}

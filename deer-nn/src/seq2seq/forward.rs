@@ -178,8 +178,36 @@ impl Seq2Seq {
             at,
             ..
         } = scratch;
+        self.project_actions(actions, rows, e, gi);
+        self.encoder_step_projected(gi, prev, rows, out, gh, gates, at);
+    }
+
+    /// The input projections `gi = W_i MLP_A(a) + b_i` of `rows` actions (`[rows, 3H]`),
+    /// their embeddings written to `e`.
+    pub(super) fn project_actions(
+        &self,
+        actions: &[f32],
+        rows: usize,
+        e: &mut [f32],
+        gi: &mut [f32],
+    ) {
         self.affine(Layer::ActionEmbedding, actions, rows, e, true);
         self.affine(Layer::EncoderInput, e, rows, gi, false);
+    }
+
+    /// The GRU step of [`Seq2Seq::encoder_step`] from input projections already made:
+    /// `out = GRU_en(gi, prev)`, the hidden projections in `gh`, the gates at `at`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn encoder_step_projected(
+        &self,
+        gi: &[f32],
+        prev: &[f32],
+        rows: usize,
+        out: &mut [f32],
+        gh: &mut [f32],
+        gates: &mut Gates,
+        at: usize,
+    ) {
         self.affine(Layer::EncoderHidden, prev, rows, gh, false);
         gru_forward(gi, gh, prev, out, gates, at, self.hidden);
     }

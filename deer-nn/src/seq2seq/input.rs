@@ -104,3 +104,55 @@ impl StepMajorBatch {
         &self.delays
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    /// A batch of mixed delays (0 included) with mixed teacher forcing.
+    pub(crate) fn mixed_batch(rng: &mut ChaCha8Rng) -> (Seq2SeqBatch, Vec<f32>) {
+        let (s, a, d) = (2, 1, 3);
+        let delays = vec![3, 1, 0, 2, 3];
+        let n = delays.len();
+        let mut uniform =
+            |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let (states, mut actions, mut targets) =
+            (uniform(n * s), uniform(n * d * a), uniform(n * d * s));
+        for (b, &k) in delays.iter().enumerate() {
+            actions[(b * d + k) * a..(b + 1) * d * a].fill(0.0);
+            targets[(b * d + k) * s..(b + 1) * d * s].fill(0.0);
+        }
+        let feed = (0..n * d)
+            .map(|i| f32::from(u8::from(i % 3 == 1)))
+            .collect();
+        let batch = Seq2SeqBatch {
+            states,
+            actions,
+            targets,
+            delays,
+            max_delay: d,
+            state_dim: s,
+            action_dim: a,
+        };
+        (batch, feed)
+    }
+
+    #[test]
+    fn rows_sort_longest_first_and_keep_their_draws() {
+        let (batch, feed) = mixed_batch(&mut ChaCha8Rng::seed_from_u64(1));
+        let input = StepMajorBatch::new(&batch, &feed);
+        assert_eq!((input.rows(), input.steps()), (5, 3));
+        // Delays 3, 1, 0, 2, 3: rows running at steps 0..=3 are prefixes of 5, 4, 3, 2.
+        assert_eq!(input.active, vec![5, 4, 3, 2]);
+        assert_eq!(input.sorted_delays, vec![3, 3, 2, 1, 0]);
+        for b in 0..5 {
+            for i in 0..3 {
+                assert_eq!(input.feed_at(i, b), feed[b * 3 + i]);
+            }
+        }
+        assert_eq!(input.delays(), &batch.delays[..]);
+    }
+}

@@ -1,6 +1,6 @@
 //! The online encoder's arithmetic: one information state at a time, incrementally. The
 //! caller keeps the encoder states `h_1, h_2, …` of the last information state, so one
-//! more action costs one GRU step ([`Seq2Seq::push_action`]). Each step is the training
+//! more action costs one GRU step ([`Seq2Seq::push_actions`]). Each step is the training
 //! pass's own ([`Seq2Seq::forward`]'s encoder steps, for one row), and the prediction is
 //! its decoder.
 
@@ -57,25 +57,45 @@ impl Seq2Seq {
         self.encoder_first(state, 1, states, scratch.encoder());
     }
 
-    /// Appends `h_{i+1} = GRU_en(MLP_A(a), h_i)` to `states` (`h_1 .. h_i`, `[i, K1]`) for
-    /// one more action `a`.
+    /// Appends `h_{i+1} = GRU_en(MLP_A(a_i), h_i)` to `states` (`h_1 .. h_i`, `[i, K1]`)
+    /// for each action of `actions` (`[count, A]`), their input projections made in one
+    /// product.
     ///
     /// # Panics
-    /// If `states` holds no state or `action` does not hold [`Seq2Seq::action_dim`]
-    /// values.
-    pub fn push_action(&self, action: &[f32], states: &mut Vec<f32>, scratch: &mut OnlineScratch) {
-        let h = self.hidden;
+    /// If `states` holds no state or `actions` is not a whole number of
+    /// [`Seq2Seq::action_dim`]-value actions.
+    pub fn push_actions(
+        &self,
+        actions: &[f32],
+        states: &mut Vec<f32>,
+        scratch: &mut OnlineScratch,
+    ) {
+        let (h, e, a) = (self.hidden, self.embedding, self.action_dim);
         let n = states.len();
-        assert!(n >= h, "Seq2Seq::push_action before start");
-        assert_eq!(
-            action.len(),
-            self.action_dim,
-            "Seq2Seq::push_action: action size"
+        assert!(n >= h, "Seq2Seq::push_actions before start");
+        assert!(
+            a > 0 && actions.len().is_multiple_of(a),
+            "Seq2Seq::push_actions: {} values are not whole {a}-value actions",
+            actions.len()
         );
+        let count = actions.len() / a;
         scratch.fit(self);
-        states.resize(n + h, 0.0);
-        let (done, out) = states.split_at_mut(n);
-        self.encoder_step(action, &done[n - h..], 1, out, scratch.encoder());
+        scratch.e.resize(count * e, 0.0);
+        scratch.gi.resize(count * 3 * h, 0.0);
+        self.project_actions(actions, count, &mut scratch.e, &mut scratch.gi);
+        states.resize(n + count * h, 0.0);
+        for i in 0..count {
+            let (done, rest) = states.split_at_mut(n + i * h);
+            self.encoder_step_projected(
+                &scratch.gi[i * 3 * h..(i + 1) * 3 * h],
+                &done[n + i * h - h..],
+                1,
+                &mut rest[..h],
+                &mut scratch.gh,
+                &mut scratch.gates,
+                0,
+            );
+        }
     }
 
     /// `ŝ_{t+z}`: the decoder's last prediction from the encoder states `h_1 .. h_{z+1}`

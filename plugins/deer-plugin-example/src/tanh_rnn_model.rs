@@ -246,9 +246,12 @@ impl Seq2SeqModel for TanhRnnModel {
         Ok(())
     }
 
-    fn push_action(&mut self, action: &[f32], states: &mut Vec<f32>) -> Result<()> {
-        let last = Self::row(&states[states.len() - self.hidden..]);
-        states.extend(values(self.net.valid().next(last, Self::row(action)))?);
+    fn push_actions(&mut self, actions: &[f32], states: &mut Vec<f32>) -> Result<()> {
+        let net = self.net.valid();
+        for action in actions.chunks_exact(self.action_dim.max(1)) {
+            let last = Self::row(&states[states.len() - self.hidden..]);
+            states.extend(values(net.next(last, Self::row(action)))?);
+        }
         Ok(())
     }
 

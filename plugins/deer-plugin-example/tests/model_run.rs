@@ -7,8 +7,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-use deer::encoders::pretrain::ModelInfo;
 use deer::encoders::Seq2SeqModelSpec;
+use deer::encoders::pretrain::ModelInfo;
 use deer::nn::seq2seq::Seq2SeqBatch;
 use deer::registry::{self, PluginKind};
 use deer_plugin_example::TanhRnnSpec;
@@ -124,10 +124,7 @@ fn its_online_steps_agree_with_its_training_pass() {
     let mut states = Vec::new();
     model.start(&batch.states[..3], &mut states).unwrap();
     model
-        .push_action(&batch.actions[4..6], &mut states)
-        .unwrap();
-    model
-        .push_action(&batch.actions[6..8], &mut states)
+        .push_actions(&batch.actions[4..8], &mut states)
         .unwrap();
     assert_eq!(states.len(), 3 * 5);
     let online: f32 = model
