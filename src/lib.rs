@@ -9,6 +9,7 @@
 mod bench_pretrain;
 mod bench_sac;
 pub mod cli;
+mod commands;
 mod env_tools;
 mod logger;
 mod minari_tools;

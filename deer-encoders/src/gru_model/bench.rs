@@ -7,7 +7,7 @@ use deer_core::{Encoder, Error, InfoState, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use deer_nn::seq2seq::{Seq2SeqBatch, Seq2SeqConfig};
+use deer_nn::seq2seq::{Seq2Seq, Seq2SeqBatch, Seq2SeqConfig};
 use deer_nn::{AdamSettings, SliceAdam};
 
 use super::GruModel;
@@ -67,22 +67,31 @@ pub(crate) fn random_batch(shapes: PretrainShapes, rng: &mut ChaCha8Rng) -> Seq2
     }
 }
 
+/// A rayon pool of `threads` threads.
+fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::Other(format!("cannot build a {threads}-thread pool: {e}")))
+}
+
+/// A network of the benchmark's sizes (dot attention, ReLU embeddings), drawn from `rng`.
+fn network(shapes: PretrainShapes, rng: &mut ChaCha8Rng) -> Seq2Seq {
+    let config = Seq2SeqConfig {
+        hidden: shapes.hidden,
+        embedding: shapes.embedding,
+        ..Seq2SeqConfig::default()
+    };
+    config.init(shapes.state, shapes.action, rng)
+}
+
 /// Median microseconds per training step (forward, backward, Adam; teacher forcing with
 /// probability 0.5; the batch's halves as parallel tasks, as pretraining runs them) on a
 /// rayon pool of `threads` threads, after 5 warm-up steps.
 pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize) -> Result<f64> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::Other(format!("cannot build a {threads}-thread pool: {e}")))?;
-    pool.install(|| {
+    pool(threads)?.install(|| {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let config = Seq2SeqConfig {
-            hidden: shapes.hidden,
-            embedding: shapes.embedding,
-            ..Seq2SeqConfig::default()
-        };
-        let mut model = config.init(shapes.state, shapes.action, &mut rng);
+        let mut model = network(shapes, &mut rng);
         let mut optim = SliceAdam::new(model.params().len());
         let adam = AdamSettings::default();
         let mut buffers = StepBuffers::default();
@@ -124,18 +133,9 @@ pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize)
 /// previous call plus one action (one GRU step from the cached states) and fresh is a newly
 /// received state with all `D` actions (`D + 1` GRU steps).
 pub fn encode_micros(shapes: PretrainShapes, repeats: usize) -> Result<(f64, f64)> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| Error::Other(format!("cannot build a thread pool: {e}")))?;
-    pool.install(|| {
+    pool(1)?.install(|| {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let config = Seq2SeqConfig {
-            hidden: shapes.hidden,
-            embedding: shapes.embedding,
-            ..Seq2SeqConfig::default()
-        };
-        let model = GruModel::new(config.init(shapes.state, shapes.action, &mut rng));
+        let model = GruModel::new(network(shapes, &mut rng));
         let mut encoder = Seq2SeqEncoder::new(Box::new(model), Output::Representation);
         let (d, a) = (shapes.max_delay, shapes.action);
         let mut uniform =

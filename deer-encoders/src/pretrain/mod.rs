@@ -23,7 +23,7 @@
 //! GRU seq2seq, `gru`, when absent).
 //!
 //! * [`spec`]: [`PretrainSpec`], its settings and the artifact;
-//! * [`fit`]: the loop (shared with online-DEER's refits);
+//! * [`mod@fit`]: the loop (shared with online-DEER's refits);
 //! * [`checkpoint`]: `model.safetensors` + `model.toml`.
 
 pub mod checkpoint;

@@ -124,7 +124,7 @@ fn collect<M: Module>(module: &M, grads: Option<&Gradients>) -> Result<Vec<Entry
 /// tensor on the parameter's own device, keeping its id and whether it takes gradients.
 struct Replace<'a> {
     place: Place,
-    source: &'a mut dyn FnMut(&str, &[usize]) -> Result<Vec<f32>>,
+    source: &'a mut ReadNamed<'a>,
     error: Option<Error>,
 }
 
@@ -161,10 +161,7 @@ impl ModuleMapper for Replace<'_> {
     }
 }
 
-fn replace<M: Module>(
-    module: M,
-    source: &mut dyn FnMut(&str, &[usize]) -> Result<Vec<f32>>,
-) -> Result<M> {
+fn replace<'a, M: Module>(module: M, source: &'a mut ReadNamed<'a>) -> Result<M> {
     let mut mapper = Replace {
         place: Place::default(),
         source,

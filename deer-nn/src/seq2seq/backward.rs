@@ -301,7 +301,7 @@ mod tests {
             let mut grads = vec![0.0; net.params().len()];
             net.backward(&input, &mut tape, 1.0, &mut grads);
             let eps = 1e-2f32;
-            for k in 0..net.params().len() {
+            for (k, &analytic) in grads.iter().enumerate() {
                 let theta = net.params()[k];
                 net.params_mut()[k] = theta + eps;
                 let up = net.forward(&input, &mut tape);
@@ -309,7 +309,6 @@ mod tests {
                 let down = net.forward(&input, &mut tape);
                 net.params_mut()[k] = theta;
                 let numeric = ((up - down) / (2.0 * f64::from(eps))) as f32;
-                let analytic = grads[k];
                 assert!(
                     (numeric - analytic).abs() <= 2e-3 + 2e-2 * analytic.abs(),
                     "{attention:?}, parameter {k}: numeric {numeric} vs analytic {analytic}"

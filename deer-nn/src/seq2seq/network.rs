@@ -93,7 +93,7 @@ impl Layer {
 impl Seq2Seq {
     /// A network of `config`'s sizes for `state_dim`-d states and `action_dim`-d actions,
     /// initialised as PyTorch's `nn.Linear` (bound `1/sqrt(fan_in)`) and `nn.GRU` (bound
-    /// `1/sqrt(K1)`) are, layer by layer in [`LAYERS`]' order, each weight then its bias.
+    /// `1/sqrt(K1)`) are, layer by layer in the flat vector's order, each weight then its bias.
     pub fn init<R: Rng + ?Sized>(
         config: &Seq2SeqConfig,
         state_dim: usize,

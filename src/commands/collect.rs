@@ -1,0 +1,69 @@
+//! `deer collect`: an offline dataset of undelayed episodes from a dataset spec.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use super::flags::Quiet;
+use super::output::print_lines;
+use crate::Error;
+
+/// Collect an offline dataset of undelayed episodes (random actions, a trained agent)
+/// from a dataset spec, as a safetensors trajectory file.
+#[derive(Debug, clap::Args)]
+pub struct CollectArgs {
+    /// The dataset spec (TOML), e.g. `configs/datasets/pendulum-mimic.toml`.
+    spec: PathBuf,
+    /// Where to write the dataset (default `datasets/<spec name>.safetensors`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    quiet: Quiet,
+}
+
+impl CollectArgs {
+    /// Collects the dataset and prints its size and each source's mean return.
+    pub fn execute(self) -> crate::Result<ExitCode> {
+        collect(&self.spec, self.out, self.quiet.quiet).map(|()| ExitCode::SUCCESS)
+    }
+}
+
+/// Collects the dataset `spec_path` describes and writes it to `out`.
+fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result<()> {
+    let spec = crate::DatasetSpec::from_file(spec_path)?;
+    let out = match out {
+        Some(path) => path,
+        None => {
+            let stem = spec_path.file_stem().map_or_else(
+                || "dataset".to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            );
+            PathBuf::from("datasets").join(format!("{stem}.safetensors"))
+        }
+    };
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    }
+    let data = spec
+        .collect(&crate::ArtifactStore::from_env(), !quiet)
+        .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
+    data.save(&out)?;
+    let mut lines = vec![format!(
+        "{}: {} episodes, {} steps",
+        out.display(),
+        data.episodes(),
+        data.steps()
+    )];
+    let mut episodes = data.iter();
+    for source in &spec.sources {
+        let returns: Vec<f64> = episodes
+            .by_ref()
+            .take(usize::try_from(source.episodes()).unwrap_or(usize::MAX))
+            .map(|e| e.episode_return())
+            .collect();
+        if !returns.is_empty() {
+            let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+            lines.push(format!("  {}: mean return {mean:.2}", source.describe()));
+        }
+    }
+    print_lines(lines)
+}

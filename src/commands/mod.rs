@@ -1,0 +1,20 @@
+//! The `deer` subcommands, one module each: its clap arguments and its handler
+//! (`execute`), which [`crate::cli`] dispatches to. Flags that several commands take are
+//! in [`flags`]; how commands write is in [`output`]; what the training commands share is
+//! in [`training`].
+
+pub mod bench;
+pub mod check;
+pub mod collect;
+pub mod delay_trace;
+pub mod env;
+pub mod flags;
+pub mod list;
+pub mod minari;
+pub mod output;
+pub mod pretrain;
+pub mod report;
+pub mod resume;
+pub mod run;
+pub mod sweep;
+pub mod training;
