@@ -51,9 +51,11 @@ impl WeightsFile {
         })
     }
 
-    /// Reads `path`, whose `format` must be `format` or absent (a PyTorch `state_dict`
-    /// saved by `safetensors.torch`, or a file of an older deer that wrote no tag).
-    pub fn read_untagged_too(path: &Path, format: &str, kind: &str) -> Result<Self> {
+    /// Reads `path`, whose `format` must be `format`, or one that no deer file has: absent,
+    /// or another program's (`"pt"` from `safetensors.torch`, `"safetensors"` from burn's
+    /// store, which deer used before this format). Another deer format (a `deer-…` tag
+    /// that is not `format`) is refused. The names and shapes are checked as they are read.
+    pub fn read_foreign_too(path: &Path, format: &str, kind: &str) -> Result<Self> {
         if !path.is_file() {
             return Err(Error::io(
                 path,
@@ -62,9 +64,10 @@ impl WeightsFile {
         }
         let file = TensorFile::open(path, kind)?;
         match file.metadata().get("format") {
-            None => Ok(Self { file }),
-            Some(f) if f == format => Ok(Self { file }),
-            Some(f) => Err(file.corrupt(&format!("format `{f}`, expected `{format}`"))),
+            Some(f) if f != format && f.starts_with("deer-") => {
+                Err(file.corrupt(&format!("format `{f}`, expected `{format}`")))
+            }
+            _ => Ok(Self { file }),
         }
     }
 
@@ -152,14 +155,18 @@ mod tests {
         assert_eq!(named[0].values, vec![0.0, 2.0, 4.0, 1.0, 3.0, 5.0]);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("w.safetensors");
-        save(&path, &named, "test-v1").unwrap();
-        let file = WeightsFile::read(&path, "test-v1", "test weights").unwrap();
+        save(&path, &named, "deer-test-v1").unwrap();
+        let file = WeightsFile::read(&path, "deer-test-v1", "test weights").unwrap();
         let (mut w, mut b) = (vec![0.0; 6], vec![0.0; 2]);
         read_linear("layer", &mut w, &mut b, fan_in, &mut |n, s| file.get(n, s)).unwrap();
         assert_eq!((w, b), (weight, bias));
-        assert!(WeightsFile::read(&path, "other-v1", "test weights").is_err());
-        assert!(WeightsFile::read_untagged_too(&path, "other-v1", "test weights").is_err());
+        assert!(WeightsFile::read(&path, "deer-other-v1", "test weights").is_err());
+        // Another deer format is refused; another program's (PyTorch's "pt", burn's
+        // "safetensors") is read.
+        assert!(WeightsFile::read_foreign_too(&path, "deer-other-v1", "test weights").is_err());
+        save(&path, &named, "pt").unwrap();
+        assert!(WeightsFile::read_foreign_too(&path, "deer-test-v1", "test weights").is_ok());
         let missing = dir.path().join("missing.safetensors");
-        assert!(WeightsFile::read_untagged_too(&missing, "test-v1", "test weights").is_err());
+        assert!(WeightsFile::read_foreign_too(&missing, "test-v1", "test weights").is_err());
     }
 }

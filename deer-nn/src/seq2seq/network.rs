@@ -191,11 +191,11 @@ impl Seq2Seq {
         weights::save(path, &self.named(&self.params), WEIGHTS_FORMAT)
     }
 
-    /// Reads the weights in `path` (written by [`Seq2Seq::save`], by an older deer, or a
-    /// PyTorch `state_dict` of the same names) into this network, whose sizes they must
-    /// have.
+    /// Reads the weights in `path` (written by [`Seq2Seq::save`], by an older deer through
+    /// burn's store, or a PyTorch `state_dict` of the same names) into this network, whose
+    /// sizes they must have.
     pub fn load(&mut self, path: &Path) -> Result<()> {
-        let file = WeightsFile::read_untagged_too(path, WEIGHTS_FORMAT, "seq2seq weights")?;
+        let file = WeightsFile::read_foreign_too(path, WEIGHTS_FORMAT, "seq2seq weights")?;
         self.set_named(&mut |name, shape| file.get(name, shape))
     }
 
