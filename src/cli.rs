@@ -53,7 +53,8 @@ pub fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => e.exit(),
     };
-    match execute(cli.command) {
+    // A panic (a bug) ends the command with an error and exit code 1, not an abort.
+    match crate::panic_boundary::catch("deer", || execute(cli.command)) {
         Ok(code) => code,
         Err(e) => {
             to_stderr(&format!("error: {e}"));

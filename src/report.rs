@@ -23,8 +23,13 @@ impl Normalization {
     }
 }
 
-/// The summaries under `paths`: each a run folder, or a folder of run folders.
-fn summaries(paths: &[PathBuf]) -> Result<Vec<(PathBuf, Summary)>> {
+/// A run folder and its summary.
+type RunSummary = (PathBuf, Summary);
+
+/// The summaries under `paths` (each a run folder, or a folder of run folders), and the
+/// folders whose `summary.json` could not be read, with why: one unreadable run does not
+/// hide the others.
+fn summaries(paths: &[PathBuf]) -> Result<(Vec<RunSummary>, Vec<String>)> {
     let mut folders = Vec::new();
     for path in paths {
         if path.join("summary.json").is_file() {
@@ -39,16 +44,18 @@ fn summaries(paths: &[PathBuf]) -> Result<Vec<(PathBuf, Summary)>> {
             folders.extend(found);
         }
     }
-    folders
-        .into_iter()
-        .map(|dir| {
-            let path = dir.join("summary.json");
-            let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-            let summary: Summary = serde_json::from_str(&text)
-                .map_err(|e| Error::Other(format!("{}: not a run summary: {e}", path.display())))?;
-            Ok((dir, summary))
-        })
-        .collect()
+    let (mut read, mut unreadable) = (Vec::new(), Vec::new());
+    for dir in folders {
+        let path = dir.join("summary.json");
+        let summary = std::fs::read_to_string(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|text| serde_json::from_str::<Summary>(&text).map_err(|e| e.to_string()));
+        match summary {
+            Ok(summary) => read.push((dir, summary)),
+            Err(e) => unreadable.push(format!("{}: not a run summary: {e}", path.display())),
+        }
+    }
+    Ok((read, unreadable))
 }
 
 /// A run name without its seed, `pendulum__sac__const4` for `pendulum__sac__const4__s2`
@@ -75,11 +82,16 @@ fn mean_and_spread(values: &[f64]) -> (f64, f64, f64) {
 /// Prints one line per group of completed runs under `paths`: the seeds, the mean ± std of
 /// their final eval returns (each the mean true return of the run's last evaluation), the
 /// normalized score's mean ± variance (as the paper's tables) when `normalization` is given,
-/// and every seed's final return. Runs that did not complete are listed apart.
+/// and every seed's final return. Runs that did not complete are listed apart; a run whose
+/// `summary.json` cannot be read is skipped with a warning on stderr.
 pub fn report(paths: &[PathBuf], normalization: Option<Normalization>) -> Result<()> {
     let mut groups: BTreeMap<String, Vec<(String, f64)>> = BTreeMap::new();
     let mut skipped = Vec::new();
-    for (dir, summary) in summaries(paths)? {
+    let (read, unreadable) = summaries(paths)?;
+    for warning in &unreadable {
+        crate::commands::output::to_stderr(&format!("warning: skipped {warning}"));
+    }
+    for (dir, summary) in read {
         match (summary.status, summary.final_eval_return) {
             (RunStatus::Completed, Some(r)) => groups
                 .entry(group_of(&summary.run_name).to_string())

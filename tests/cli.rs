@@ -100,7 +100,7 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     let out = deer(&["check", "bad.toml"], dir.path());
     assert_eq!(out.status.code(), Some(2));
     assert!(
-        stderr(&out).contains("bad.toml: random_dropping: d_m = 2 without drops"),
+        stderr(&out).contains("bad.toml: [delay] random_dropping: d_m = 2 without drops"),
         "{}",
         stderr(&out)
     );

@@ -30,9 +30,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent};
 use crate::artifacts::ArtifactStore;
+use crate::bounds;
 use crate::encoder::Encoder;
 use crate::env::Env;
 use crate::error::{Error, Result};
+use crate::finite_env::FiniteEnv;
 use crate::info_state::InfoState;
 use crate::progress::Progress;
 use crate::registry::PluginKind;
@@ -133,17 +135,44 @@ impl DatasetSpec {
             &[],
             &[(Some("env"), PluginKind::Env)],
         )?;
-        if spec.sources.is_empty() {
-            return Err(Error::spec(format!(
-                "{origin}: a dataset needs at least one [[sources]] table"
-            )));
-        }
-        if spec.sources.iter().all(|s| s.episodes() == 0) {
-            return Err(Error::spec(format!(
-                "{origin}: every source has 0 episodes"
-            )));
-        }
+        spec.validate("")
+            .map_err(|e| Error::spec(format!("{origin}: {e}")))?;
         Ok(spec)
+    }
+
+    /// Checks the sources (and an expert's run spec) without collecting anything; `table`
+    /// names where the dataset spec is (`[collect]` inside a pretraining spec, empty for a
+    /// file of its own) in errors.
+    pub fn validate(&self, table: &str) -> Result<()> {
+        let inner = table.trim_matches(['[', ']']);
+        let (env, sources) = if inner.is_empty() {
+            ("[env]".to_string(), "[[sources]]".to_string())
+        } else {
+            (format!("[{inner}.env]"), format!("[[{inner}.sources]]"))
+        };
+        bounds::in_table(&env, self.env.validate())?;
+        if self.sources.is_empty() {
+            return Err(Error::spec(format!(
+                "a dataset needs at least one {sources} table"
+            )));
+        }
+        for (i, source) in self.sources.iter().enumerate() {
+            let at = format!("{sources} #{}", i + 1);
+            bounds::count(&format!("{at} episodes"), source.episodes(), 0)?;
+            match source {
+                SourceSpec::Random { .. } => {}
+                SourceSpec::Checkpoint { run, .. } => bounds::path(&format!("{at} run"), run)?,
+                SourceSpec::Expert { train, .. } => {
+                    bounds::in_table(&format!("{at} train:"), train.validate())?
+                }
+            }
+        }
+        if self.sources.iter().all(|s| s.episodes() == 0) {
+            return Err(Error::spec(format!(
+                "{sources}: every source has 0 episodes"
+            )));
+        }
+        Ok(())
     }
 
     /// Reads and parses a dataset spec file.
@@ -167,8 +196,11 @@ impl DatasetSpec {
 
     /// Collects every source's episodes, in order, into one dataset whose metadata records
     /// the env spec, the sources and the seed; experts missing from `store` are trained.
+    /// Non-finite observations or rewards from the env are an error ([`FiniteEnv`]): a
+    /// dataset never holds them.
     pub fn collect(&self, store: &ArtifactStore, progress: bool) -> Result<Trajectories> {
-        let mut env = self.env.build()?;
+        self.validate("")?;
+        let mut env: Box<dyn Env> = Box::new(FiniteEnv::new(self.env.build()?, self.env.label()));
         let (obs_dim, action_dim) = (env.observation_space().dim(), env.action_space().dim());
         let mut data = Trajectories::new(obs_dim, action_dim);
         let total = self.sources.iter().map(SourceSpec::episodes).sum();
@@ -272,6 +304,7 @@ impl SourcePolicy {
             )));
         }
         let checkpoint = dir.checkpoint_path();
+        trainer::verify_checkpoint(&checkpoint, &spec)?;
         let (mut agent, mut encoder) = (components.agent, components.encoder);
         agent.load(&checkpoint).map_err(|e| {
             Error::Other(format!(

@@ -47,6 +47,21 @@ pub struct Batch {
     pub truncated: Vec<f32>,
 }
 
+/// `rows × width` zeros, or an error (not an abort) when they do not fit in memory.
+fn zeroed<T: Clone + Default>(rows: usize, width: usize, what: &str) -> Result<Vec<T>> {
+    let refuse = || {
+        Error::Other(format!(
+            "a replay buffer of {rows} transitions cannot hold its {what} ({rows} x {width} \
+             values): not enough memory"
+        ))
+    };
+    let len = rows.checked_mul(width).ok_or_else(refuse)?;
+    let mut values = Vec::new();
+    values.try_reserve_exact(len).map_err(|_| refuse())?;
+    values.resize(len, T::default());
+    Ok(values)
+}
+
 impl ReplayBuffer {
     /// An empty buffer for `capacity` transitions of the given sizes.
     pub fn new(capacity: usize, obs_dim: usize, action_dim: usize) -> Result<Self> {
@@ -57,12 +72,12 @@ impl ReplayBuffer {
             capacity,
             obs_dim,
             action_dim,
-            obs: vec![0.0; capacity * obs_dim],
-            next_obs: vec![0.0; capacity * obs_dim],
-            actions: vec![0.0; capacity * action_dim],
-            rewards: vec![0.0; capacity],
-            terminated: vec![false; capacity],
-            truncated: vec![false; capacity],
+            obs: zeroed(capacity, obs_dim, "observations")?,
+            next_obs: zeroed(capacity, obs_dim, "next observations")?,
+            actions: zeroed(capacity, action_dim, "actions")?,
+            rewards: zeroed(capacity, 1, "rewards")?,
+            terminated: zeroed(capacity, 1, "flags")?,
+            truncated: zeroed(capacity, 1, "flags")?,
             len: 0,
             next: 0,
         })

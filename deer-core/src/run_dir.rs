@@ -130,10 +130,13 @@ pub struct EvalResult {
     /// Agent steps trained when it ran.
     pub step: u64,
     /// Mean true return.
+    #[serde(with = "crate::json_float")]
     pub mean: f64,
     /// Standard deviation of the true returns.
+    #[serde(with = "crate::json_float")]
     pub std: f64,
     /// Each episode's true return.
+    #[serde(with = "crate::json_float::vec")]
     pub returns: Vec<f64>,
 }
 
@@ -165,7 +168,8 @@ pub enum RunStatus {
     Failed,
 }
 
-/// `summary.json`: how the run ended and what it reached.
+/// `summary.json`: how the run ended and what it reached (non-finite numbers as text, see
+/// [`crate::json_float`], so that every summary deer writes it can read back).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The run's name.
@@ -181,11 +185,15 @@ pub struct Summary {
     /// Every evaluation, in order.
     pub evals: Vec<EvalResult>,
     /// The last evaluation's mean true return.
+    #[serde(with = "crate::json_float::option")]
     pub final_eval_return: Option<f64>,
     /// The best evaluation's mean true return.
+    #[serde(with = "crate::json_float::option")]
     pub best_eval_return: Option<f64>,
     /// Wall-clock seconds.
+    #[serde(with = "crate::json_float")]
     pub wall_seconds: f64,
     /// Agent steps per second.
+    #[serde(with = "crate::json_float")]
     pub steps_per_second: f64,
 }

@@ -3,11 +3,14 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, AgentContext};
+use crate::bounds;
 use crate::delay::ConstantDelaySpec;
 use crate::delayed_env::{DelayedEnv, FillPolicy};
 use crate::encoder::{Encoder, EncoderContext};
 use crate::error::{Error, Result};
+use crate::finite_env::FiniteEnv;
 use crate::identity_encoder::IdentityEncoderSpec;
+use crate::memory;
 use crate::random_agent::RandomAgentSpec;
 use crate::registry::PluginKind;
 use crate::rng::derive_seed;
@@ -122,6 +125,12 @@ fn file_safe(label: &str) -> String {
         .collect()
 }
 
+/// The most agent updates per env step.
+const MAX_UPDATES_PER_STEP: usize = 1_000;
+
+/// The most evaluation episodes per evaluation.
+const MAX_EVAL_EPISODES: usize = 1_000_000;
+
 fn default_encoder() -> Box<dyn EncoderSpec> {
     Box::new(IdentityEncoderSpec {})
 }
@@ -146,6 +155,10 @@ pub struct TrainSettings {
     pub checkpoint_every: u64,
     /// Log the last update's metrics every this many steps.
     pub log_every: u64,
+    /// Let NaN and infinite observations and rewards from the env through to the encoder
+    /// and the agent (default false: the run fails with an error naming the env and the
+    /// step, before such a value is trained on or written).
+    pub allow_non_finite: bool,
 }
 
 impl Default for TrainSettings {
@@ -156,6 +169,7 @@ impl Default for TrainSettings {
             updates_per_step: 1,
             checkpoint_every: 10_000,
             log_every: 1_000,
+            allow_non_finite: false,
         }
     }
 }
@@ -224,18 +238,32 @@ impl RunSpec {
             .map_err(|e| Error::Other(format!("cannot write the spec as TOML: {e}")))
     }
 
-    /// Checks the budgets for consistency.
+    /// Checks every field that can be checked without building anything: the budgets
+    /// (bounds from [`crate::bounds`]) and each plugin's own [`EnvSpec::validate`] etc.,
+    /// with the table named in errors. What `deer check` and every run call first.
     pub fn validate(&self) -> Result<()> {
-        if self.train.total_steps == 0 {
-            return Err(Error::spec("[train] total_steps must be at least 1"));
-        }
-        if self.eval.episodes == 0 {
-            return Err(Error::spec("[eval] episodes must be at least 1"));
-        }
-        if self.train.log_every == 0 {
-            return Err(Error::spec("[train] log_every must be at least 1"));
-        }
-        Ok(())
+        let train = &self.train;
+        bounds::count("[train] total_steps", train.total_steps, 1)?;
+        bounds::count("[train] warmup_steps", train.warmup_steps, 0)?;
+        bounds::count("[train] checkpoint_every", train.checkpoint_every, 0)?;
+        bounds::count("[train] log_every", train.log_every, 1)?;
+        bounds::size(
+            "[train] updates_per_step",
+            train.updates_per_step as usize,
+            0,
+            MAX_UPDATES_PER_STEP,
+        )?;
+        bounds::count("[eval] every", self.eval.every, 0)?;
+        bounds::size(
+            "[eval] episodes",
+            self.eval.episodes as usize,
+            1,
+            MAX_EVAL_EPISODES,
+        )?;
+        bounds::in_table("[env]", self.env.validate())?;
+        bounds::in_table("[delay]", self.delay.model.validate())?;
+        bounds::in_table("[encoder]", self.encoder.validate())?;
+        bounds::in_table("[agent]", self.agent.validate())
     }
 
     /// The run's name, `{env}__{agent}__{delay}__s{seed}` (the agent as `{agent}-{encoder}`
@@ -259,34 +287,46 @@ impl RunSpec {
         )
     }
 
-    /// Builds a delayed env from the spec, with its delay draws seeded by `seed`.
+    /// Builds a delayed env from the spec, with its delay draws seeded by `seed` (its env
+    /// output checked by [`FiniteEnv`] unless `[train] allow_non_finite`).
     pub fn build_delayed_env(&self, seed: u64) -> Result<DelayedEnv> {
-        DelayedEnv::new(
-            self.env.build()?,
-            self.delay.model.build()?,
-            self.delay.fill,
-            seed,
-        )
+        let env = self.env.build()?;
+        let env: Box<dyn crate::Env> = if self.train.allow_non_finite {
+            env
+        } else {
+            Box::new(FiniteEnv::new(env, self.env.label()))
+        };
+        DelayedEnv::new(env, self.delay.model.build()?, self.delay.fill, seed)
     }
 
-    /// Builds every component, as a run would (so also what `deer check` does).
+    /// Builds every component, as a run would (so also what `deer check` does). Before the
+    /// encoder and the agent are built, the memory they say they will hold
+    /// ([`EncoderSpec::memory`], [`AgentSpec::memory`]) is compared with what the machine
+    /// has available, and a spec that does not fit is refused with the figure.
     pub fn build(&self) -> Result<RunComponents> {
         let env = self.build_delayed_env(derive_seed(self.seed, "train_delay"))?;
         let eval_env = self.build_delayed_env(derive_seed(self.seed, "eval_delay"))?;
-        let encoder = self.encoder.build(
-            &EncoderContext::new(
-                env.observation_space().clone(),
-                env.action_space().clone(),
-                env.max_delay(),
-            )
-            .with_seed(derive_seed(self.seed, "encoder")),
-        )?;
-        let agent = self.agent.build(&AgentContext::new(
+        let encoder_ctx = EncoderContext::new(
+            env.observation_space().clone(),
+            env.action_space().clone(),
+            env.max_delay(),
+        )
+        .with_seed(derive_seed(self.seed, "encoder"));
+        let available = memory::available_bytes();
+        let encoder_memory = self.encoder.memory(&encoder_ctx);
+        encoder_memory.check_fits("the [encoder]", available)?;
+        let encoder = self.encoder.build(&encoder_ctx)?;
+        let agent_ctx = AgentContext::new(
             encoder.dim(),
             env.action_space().clone(),
             env.max_delay(),
             derive_seed(self.seed, "agent"),
-        ))?;
+        );
+        self.agent
+            .memory(&agent_ctx)
+            .merge(encoder_memory)
+            .check_fits("the [agent] with the [encoder]", available)?;
+        let agent = self.agent.build(&agent_ctx)?;
         Ok(RunComponents {
             env,
             eval_env,

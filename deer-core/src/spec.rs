@@ -13,12 +13,19 @@ use crate::delay::DelayModel;
 use crate::encoder::{Encoder, EncoderContext};
 use crate::env::Env;
 use crate::error::Result;
+use crate::memory::MemoryEstimate;
 use crate::registry::{self, PluginKind};
 
 /// Builds an [`Env`]. Register with `#[typetag::serde(name = "...")]` and
 /// [`register_plugin!`](crate::register_plugin)`(Env, ...)`.
 #[typetag::serde(tag = "type")]
 pub trait EnvSpec: Debug + Send + Sync {
+    /// Checks the fields without building anything (bounds from [`crate::bounds`]); what
+    /// `deer check` and every run call first. The default accepts everything.
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+
     /// Builds a fresh environment (with its time limit, if it has one).
     fn build(&self) -> Result<Box<dyn Env>>;
 
@@ -73,6 +80,11 @@ impl GymnasiumEquivalent {
 /// Builds a [`DelayModel`].
 #[typetag::serde(tag = "type")]
 pub trait DelaySpec: Debug + Send + Sync {
+    /// Checks the fields without building anything, as [`EnvSpec::validate`].
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+
     /// Builds the model; inconsistent parameters are [`crate::Error::Spec`] errors.
     fn build(&self) -> Result<Box<dyn DelayModel>>;
 
@@ -83,6 +95,21 @@ pub trait DelaySpec: Debug + Send + Sync {
 /// Builds an [`Encoder`] for the spaces and delay bound in the context.
 #[typetag::serde(tag = "type")]
 pub trait EncoderSpec: Debug + Send + Sync {
+    /// Checks the fields without building anything, as [`EnvSpec::validate`]: everything
+    /// [`EncoderSpec::prepare`] and [`EncoderSpec::build`] would refuse that can be told
+    /// from the spec alone, so that `deer check` refuses it too.
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+
+    /// The memory the encoder will hold for `ctx` (its large buffers and networks), so a
+    /// run can refuse a spec the machine cannot hold before allocating. The default is
+    /// nothing.
+    fn memory(&self, ctx: &EncoderContext) -> MemoryEstimate {
+        let _ = ctx;
+        MemoryEstimate::new()
+    }
+
     /// Builds the encoder.
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>>;
 
@@ -110,6 +137,18 @@ pub trait EncoderSpec: Debug + Send + Sync {
 /// Builds an [`Agent`] for the feature size and action space in the context.
 #[typetag::serde(tag = "type")]
 pub trait AgentSpec: Debug + Send + Sync {
+    /// Checks the fields without building anything, as [`EncoderSpec::validate`].
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+
+    /// The memory the agent will hold for `ctx` (replay buffer, networks with their
+    /// optimizer state, batches), as [`EncoderSpec::memory`]. The default is nothing.
+    fn memory(&self, ctx: &AgentContext) -> MemoryEstimate {
+        let _ = ctx;
+        MemoryEstimate::new()
+    }
+
     /// Builds the agent.
     fn build(&self, ctx: &AgentContext) -> Result<Box<dyn Agent>>;
 

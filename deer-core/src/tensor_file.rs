@@ -53,6 +53,29 @@ impl Column {
     }
 }
 
+/// The metadata key of the arrays' content hash.
+const HASH_KEY: &str = "sha256";
+
+/// The SHA-256 of arrays given as (name, dtype, shape, bytes), in name order, each as its
+/// name, a zero byte, its dtype, its shape's sizes and its bytes: independent of where
+/// safetensors puts them in the file.
+fn content_sha256(mut parts: Vec<(&str, Dtype, &[usize], &[u8])>) -> String {
+    use sha2::{Digest, Sha256};
+    parts.sort_by(|a, b| a.0.cmp(b.0));
+    let mut hasher = Sha256::new();
+    for (name, dtype, shape, bytes) in parts {
+        hasher.update(name.as_bytes());
+        hasher.update([0]);
+        hasher.update(format!("{dtype:?}").as_bytes());
+        for &n in shape {
+            hasher.update((n as u64).to_le_bytes());
+        }
+        hasher.update((bytes.len() as u64).to_le_bytes());
+        hasher.update(bytes);
+    }
+    crate::manifest::hex(&hasher.finalize())
+}
+
 /// Writes `columns` and `metadata` (which must hold a `format` entry naming the file's
 /// kind and version) to `path`, atomically: a crash leaves the old file or none, never a
 /// torn one.
@@ -63,7 +86,19 @@ pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String
             .map_err(|e| Error::Other(format!("{}: column `{}`: {e}", path.display(), c.name)))?;
         views.push((c.name.as_str(), view));
     }
-    let metadata: HashMap<String, String> = metadata.clone().into_iter().collect();
+    let mut metadata: HashMap<String, String> = metadata.clone().into_iter().collect();
+    let parts: Vec<(&str, Dtype, &[usize], &[u8])> = columns
+        .iter()
+        .map(|c| {
+            (
+                c.name.as_str(),
+                c.dtype,
+                c.shape.as_slice(),
+                c.bytes.as_slice(),
+            )
+        })
+        .collect();
+    metadata.insert(HASH_KEY.to_string(), content_sha256(parts));
     let bytes = safetensors::serialize(views, Some(metadata))
         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     RunDir::write_atomic(path, &bytes)
@@ -110,6 +145,22 @@ impl TensorFile {
             .unwrap_or_default()
             .into_iter()
             .collect();
+        if let Some(expected) = file.metadata.remove(HASH_KEY) {
+            let tensors =
+                SafeTensors::deserialize(&file.bytes).map_err(|e| file.corrupt(&e.to_string()))?;
+            let views = tensors.iter().collect::<Vec<_>>();
+            let parts = views
+                .iter()
+                .map(|(name, view)| (*name, view.dtype(), view.shape(), view.data()))
+                .collect();
+            let actual = content_sha256(parts);
+            if actual != expected {
+                return Err(file.corrupt(&format!(
+                    "its arrays hash to {actual}, but its metadata says {expected}: the file \
+                     changed after deer wrote it"
+                )));
+            }
+        }
         Ok(file)
     }
 
@@ -167,6 +218,18 @@ impl TensorFile {
         Ok(values)
     }
 
+    /// Column `name`, which must be `f32` of `shape` with every value finite (network
+    /// weights, optimizer moments: a NaN there is corruption, not data).
+    pub fn finite_f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let values = self.f32s(name, shape)?;
+        match values.iter().position(|v| !v.is_finite()) {
+            None => Ok(values),
+            Some(i) => {
+                Err(self.corrupt(&format!("column `{name}` holds {} at index {i}", values[i])))
+            }
+        }
+    }
+
     /// Column `name`, which must be `f32` of `shape`, decoded into the start of `into`
     /// (which must be at least that long).
     pub fn f32s_into(&self, name: &str, shape: &[usize], into: &mut [f32]) -> Result<()> {
@@ -183,7 +246,7 @@ impl TensorFile {
         Ok(())
     }
 
-    /// Column `name`, which must be `u8` flags of `shape` (anything but 0 is `true`).
+    /// Column `name`, which must be `u8` flags of `shape` (each 0 or 1).
     pub fn flags(&self, name: &str, shape: &[usize]) -> Result<Vec<bool>> {
         let mut values = vec![false; shape.iter().product()];
         self.flags_into(name, shape, &mut values)?;
@@ -199,8 +262,13 @@ impl TensorFile {
                 "column `{name}` holds {len} values, room for fewer"
             ))
         })?;
-        for (dst, &b) in into.iter_mut().zip(view.data()) {
-            *dst = b != 0;
+        for (i, (dst, &b)) in into.iter_mut().zip(view.data()).enumerate() {
+            if b > 1 {
+                return Err(self.corrupt(&format!(
+                    "column `{name}` holds the flag byte {b} at index {i} (flags are 0 or 1)"
+                )));
+            }
+            *dst = b == 1;
         }
         Ok(())
     }

@@ -31,7 +31,9 @@ use crate::delayed_env::DelayedEnv;
 use crate::encoder::Encoder;
 use crate::error::{Error, Result};
 use crate::info_state::InfoState;
+use crate::manifest;
 use crate::metrics::MetricsWriter;
+use crate::panic_boundary;
 use crate::progress::Progress;
 use crate::rng::derive_seed;
 use crate::run_dir::{EvalResult, RunDir, RunStatus, Summary};
@@ -88,6 +90,7 @@ struct TrainerState {
     #[serde(with = "lossless_metrics")]
     last_update: Metrics,
     /// Wall-clock seconds of the sessions before.
+    #[serde(with = "crate::json_float")]
     wall_seconds: f64,
     /// Whether it was taken at an episode boundary (so can be resumed exactly).
     at_episode_end: bool,
@@ -125,6 +128,8 @@ mod lossless_metrics {
 
 /// The file the trainer's counters go in, inside the checkpoint folder.
 const TRAINER_STATE_FILE: &str = "trainer_state.json";
+/// The resolved spec the checkpoint was taken with, inside the checkpoint folder.
+const CHECKPOINT_SPEC_FILE: &str = "spec.toml";
 /// The encoder's subfolder of the checkpoint folder.
 pub const ENCODER_DIR: &str = "encoder";
 
@@ -147,7 +152,7 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
     }
     let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
     let _lock = run_dir.lock()?;
-    let state = LoopState::new(&run_dir, TrainerState::default());
+    let state = LoopState::new(&run_dir, TrainerState::default(), resolved.clone());
     let setup = RunDir::write_atomic(&run_dir.spec_path(), resolved.as_bytes())
         .and_then(|()| MetricsWriter::create(&run_dir.metrics_path()));
     let metrics = match setup {
@@ -176,6 +181,7 @@ pub fn resume(
     let _lock = run.lock()?;
     let mut spec = RunSpec::from_file(&run.spec_path())?;
     let (checkpoint, saved, done) = resume_point(&run)?;
+    verify_checkpoint(&checkpoint, &spec)?;
     if let Some(total) = total_steps {
         if total <= done {
             return Err(Error::spec(format!(
@@ -201,7 +207,7 @@ pub fn resume(
         RunDir::write_atomic(&run.spec_path(), spec.to_toml()?.as_bytes())?;
     }
     let metrics = MetricsWriter::resume(&run.metrics_path(), saved.metrics_bytes)?;
-    let state = LoopState::new(&run, saved);
+    let state = LoopState::new(&run, saved, spec.to_toml()?);
     drive(&spec, components, first, state, metrics, options)
 }
 
@@ -218,13 +224,27 @@ fn resume_point(run: &RunDir) -> Result<(PathBuf, TrainerState, u64)> {
             match read_trainer_state(&old) {
                 Ok(saved) => (old, saved),
                 Err(_) if !latest.exists() => {
-                    return Err(Error::Other(format!(
-                        "{} has no checkpoint to resume from (no {}); a run writes one at \
-                         its first episode end after `checkpoint_every` steps, when stopped \
-                         and at its end",
-                        run.path().display(),
-                        latest.display()
-                    )));
+                    // Killed after the first checkpoint was complete, before its swap.
+                    let tmp = latest.with_extension("tmp");
+                    if manifest::verify(&tmp).is_ok_and(|v| v == manifest::Verified::Yes)
+                        && let Ok(saved) = read_trainer_state(&tmp)
+                    {
+                        (tmp, saved)
+                    } else {
+                        return Err(Error::Other(format!(
+                            "{} has no checkpoint to resume from (no {}{}); a run writes one \
+                         at its first episode end after `checkpoint_every` steps, when \
+                         stopped and at its end: start it again with `deer run`",
+                            run.path().display(),
+                            latest.display(),
+                            if tmp.exists() {
+                                ", and the first one it was writing, checkpoint.tmp, is \
+                             incomplete"
+                            } else {
+                                ""
+                            }
+                        )));
+                    }
                 }
                 Err(_) => return Err(e),
             }
@@ -249,6 +269,42 @@ fn resume_point(run: &RunDir) -> Result<(PathBuf, TrainerState, u64)> {
     )))
 }
 
+/// Checks the checkpoint's files against its manifest, and that `spec` (the run's
+/// `spec.toml`) is the spec the checkpoint was taken with, but for `[train] total_steps`.
+pub(crate) fn verify_checkpoint(checkpoint: &Path, spec: &RunSpec) -> Result<()> {
+    if manifest::verify(checkpoint)? == manifest::Verified::NoManifest {
+        log::warn!(
+            "{} has no {} (written by a deer from before checkpoints were hashed): its \
+             files cannot be checked for corruption",
+            checkpoint.display(),
+            manifest::MANIFEST_FILE
+        );
+    }
+    let path = checkpoint.join(CHECKPOINT_SPEC_FILE);
+    if !path.is_file() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let mut taken_with = RunSpec::from_toml_str(&text, &path.display().to_string())?;
+    taken_with.train.total_steps = spec.train.total_steps;
+    let (expected, actual) = (taken_with.to_toml()?, spec.to_toml()?);
+    if expected != actual {
+        let difference = expected
+            .lines()
+            .zip(actual.lines())
+            .find(|(e, a)| e != a)
+            .map_or_else(String::new, |(e, a)| {
+                format!(": the checkpoint has `{e}` where the run's spec has `{a}`")
+            });
+        return Err(Error::Other(format!(
+            "the run's spec.toml is not the spec its checkpoint {} was taken with{difference}; \
+             only [train] total_steps may change (use `deer resume --total-steps`)",
+            checkpoint.display()
+        )));
+    }
+    Ok(())
+}
+
 fn read_trainer_state(checkpoint: &Path) -> Result<TrainerState> {
     let path = checkpoint.join(TRAINER_STATE_FILE);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
@@ -266,15 +322,18 @@ fn drive(
     options: &TrainOptions,
 ) -> Result<RunOutcome> {
     let progress = Progress::new(spec.train.total_steps, options.progress);
-    let result = run_loop(
-        spec,
-        components,
-        first,
-        &mut state,
-        &mut metrics,
-        &progress,
-        options,
-    )
+    // A panic in the loop (a bug in deer or a plugin) fails the run like an error does.
+    let result = panic_boundary::catch("the training loop", || {
+        run_loop(
+            spec,
+            components,
+            first,
+            &mut state,
+            &mut metrics,
+            &progress,
+            options,
+        )
+    })
     .and_then(|status| metrics.flush().map(|()| status));
     progress.finish();
     let summary = match &result {
@@ -309,6 +368,8 @@ impl Default for TrainerState {
 struct LoopState {
     run_dir: RunDir,
     run_name: String,
+    /// The resolved spec, saved with each checkpoint.
+    spec_toml: String,
     started: Instant,
     /// Steps done when this session started.
     first_step: u64,
@@ -316,7 +377,7 @@ struct LoopState {
 }
 
 impl LoopState {
-    fn new(run_dir: &RunDir, counters: TrainerState) -> Self {
+    fn new(run_dir: &RunDir, counters: TrainerState, spec_toml: String) -> Self {
         let run_name = run_dir
             .path()
             .file_name()
@@ -324,6 +385,7 @@ impl LoopState {
         Self {
             run_dir: run_dir.clone(),
             run_name,
+            spec_toml,
             started: Instant::now(),
             first_step: counters.steps,
             counters,
@@ -410,7 +472,8 @@ fn run_loop(
         mut info,
         mut warmup_rng,
     } = first;
-    let mut obs = encode(encoder.as_mut(), &info)?;
+    let finite = !settings.allow_non_finite;
+    let mut obs = encode(encoder.as_mut(), &info, finite)?;
     let mut delayed_return = 0.0;
     let mut checkpoint_pending = false;
     let mut stopping = false;
@@ -422,7 +485,7 @@ fn run_loop(
             agent.act(&obs, &info, ActMode::Explore)?
         };
         let out = env.step(&action)?;
-        let next_obs = encode(encoder.as_mut(), &out.info)?;
+        let next_obs = encode(encoder.as_mut(), &out.info, finite)?;
         let transition = Transition {
             obs: &obs,
             info: &info,
@@ -491,7 +554,7 @@ fn run_loop(
         }
         if episode_ended && (checkpoint_pending || stopping || last) {
             let counters = state.snapshot(true, metrics.flushed_len()?);
-            save_checkpoint(agent.as_ref(), encoder.as_ref(), &state.run_dir, &counters)?;
+            save_checkpoint(agent.as_ref(), encoder.as_ref(), state, &counters)?;
             checkpoint_pending = false;
             // A stop asked for while saving is served at this episode end.
             stopping |= !last && stop_wanted(state);
@@ -504,7 +567,7 @@ fn run_loop(
         }
         if last && !episode_ended {
             let counters = state.snapshot(false, metrics.flushed_len()?);
-            save_checkpoint(agent.as_ref(), encoder.as_ref(), &state.run_dir, &counters)?;
+            save_checkpoint(agent.as_ref(), encoder.as_ref(), state, &counters)?;
         }
         progress.update(
             step,
@@ -522,20 +585,28 @@ fn run_loop(
             let next = start_episode(spec, &mut env, state.counters.episodes)?;
             info = next.info;
             warmup_rng = next.warmup_rng;
-            obs = encode(encoder.as_mut(), &info)?;
+            obs = encode(encoder.as_mut(), &info, finite)?;
         }
     }
     Ok(RunStatus::Completed)
 }
 
-/// Encodes `info`, checking that the encoder keeps its promised length.
-fn encode(encoder: &mut dyn Encoder, info: &InfoState) -> Result<Vec<f32>> {
+/// Encodes `info`, checking that the encoder keeps its promised length and, when `finite`,
+/// that what it returns is finite (so the agent never trains on NaN).
+fn encode(encoder: &mut dyn Encoder, info: &InfoState, finite: bool) -> Result<Vec<f32>> {
     let h = encoder.encode(info)?;
     if h.len() != encoder.dim() {
         return Err(Error::Other(format!(
             "the encoder returned {} values but its dim() is {}",
             h.len(),
             encoder.dim()
+        )));
+    }
+    if finite && let Some(i) = h.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Other(format!(
+            "the encoder returned {} at index {i} for the information state at time {} \
+             (its state from time {}); deer does not train on non-finite values",
+            h[i], info.time, info.state_time
         )));
     }
     Ok(h)
@@ -577,7 +648,7 @@ fn evaluate(
     for episode in 0..spec.eval.episodes {
         let mut info = env.reset(Some(derive_seed(eval_seed, &format!("episode{episode}"))))?;
         loop {
-            let obs = encode(encoder, &info)?;
+            let obs = encode(encoder, &info, !spec.train.allow_non_finite)?;
             let action = agent.act(&obs, &info, ActMode::Deterministic)?;
             let out = env.step(&action)?;
             if out.done() {
@@ -595,15 +666,18 @@ fn stop_requested(stop: Option<&AtomicBool>) -> bool {
     stop.is_some_and(|s| s.load(Ordering::Relaxed))
 }
 
-/// Writes the checkpoint (agent, encoder, the trainer's counters) into `checkpoint.tmp`,
-/// syncs it to disk, then swaps it in: a crash leaves the previous checkpoint as
-/// `checkpoint` or, mid-swap, as `checkpoint.old` (where [`resume`] also looks).
+/// Writes the checkpoint (agent, encoder, the trainer's counters, the resolved spec, and
+/// last their hashes in [`manifest::MANIFEST_FILE`]) into `checkpoint.tmp`, syncs it to
+/// disk, then swaps it in: a crash leaves the previous checkpoint as `checkpoint` or,
+/// mid-swap, as `checkpoint.old` (where [`resume`] also looks); a first checkpoint that
+/// was complete but not yet swapped in stays usable as `checkpoint.tmp`.
 fn save_checkpoint(
     agent: &dyn Agent,
     encoder: &dyn Encoder,
-    run_dir: &RunDir,
+    state: &LoopState,
     counters: &TrainerState,
 ) -> Result<()> {
+    let run_dir = &state.run_dir;
     let final_dir = run_dir.checkpoint_path();
     let tmp = final_dir.with_extension("tmp");
     remove_dir_if_present(&tmp)?;
@@ -614,6 +688,9 @@ fn save_checkpoint(
     let json = serde_json::to_vec_pretty(counters).map_err(|e| Error::Other(e.to_string()))?;
     let state_path = tmp.join(TRAINER_STATE_FILE);
     std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
+    let spec_path = tmp.join(CHECKPOINT_SPEC_FILE);
+    std::fs::write(&spec_path, &state.spec_toml).map_err(|e| Error::io(&spec_path, e))?;
+    manifest::write(&tmp)?;
     sync_tree(&tmp)?;
     let resume_dir = run_dir.resume_path();
     let old = final_dir.with_extension("old");

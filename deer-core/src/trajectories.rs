@@ -105,6 +105,7 @@ impl Trajectories {
         let t = episode.len();
         let ok = episode.observations.len() == (t + 1) * self.obs_dim
             && episode.actions.len() == t * self.action_dim
+            && episode.rewards.len() == t
             && episode.terminated.len() == t
             && episode.truncated.len() == t;
         if !ok {
@@ -116,6 +117,20 @@ impl Trajectories {
                 episode.observations.len(),
                 episode.actions.len()
             )));
+        }
+        for (what, values) in [
+            ("observation", episode.observations),
+            ("action", episode.actions),
+            ("reward", episode.rewards),
+        ] {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(Error::Other(format!(
+                    "episode {} holds a non-finite {what} ({} at index {i}); a dataset \
+                     holds finite values only",
+                    self.episode_lengths.len(),
+                    values[i]
+                )));
+            }
         }
         self.observations.extend_from_slice(episode.observations);
         self.actions.extend_from_slice(episode.actions);
@@ -227,9 +242,9 @@ impl Trajectories {
         Ok(Self {
             obs_dim: o,
             action_dim: a,
-            observations: file.f32s("observations", &[n + episodes, o])?,
-            actions: file.f32s("actions", &[n, a])?,
-            rewards: file.f32s("rewards", &[n])?,
+            observations: file.finite_f32s("observations", &[n + episodes, o])?,
+            actions: file.finite_f32s("actions", &[n, a])?,
+            rewards: file.finite_f32s("rewards", &[n])?,
             terminated: file.flags("terminated", &[n])?,
             truncated: file.flags("truncated", &[n])?,
             episode_lengths: lengths,

@@ -49,7 +49,10 @@ fn wrong_fields_name_the_field_and_line() {
         "{msg}"
     );
     let msg = parse_err("[env]\ntype = \"index\"\n[eval]\nepisodes = 0\n");
-    assert!(msg.contains("[eval] episodes must be at least 1"), "{msg}");
+    assert!(
+        msg.contains("[eval] episodes = 0 must be between 1 and"),
+        "{msg}"
+    );
     let msg = parse_err("[env]\ntype = \"index\"\n[train\n");
     assert!(msg.starts_with("run.toml: invalid TOML"), "{msg}");
 }

@@ -17,6 +17,16 @@ pub struct AugmentedEncoderSpec {
 
 #[typetag::serde(name = "augmented")]
 impl EncoderSpec for AugmentedEncoderSpec {
+    fn validate(&self) -> Result<()> {
+        match self.slots {
+            Some(slots) if slots > deer_core::delay::MAX_DELAY => Err(Error::spec(format!(
+                "augmented encoder: slots = {slots} exceeds the largest supported delay {}",
+                deer_core::delay::MAX_DELAY
+            ))),
+            _ => Ok(()),
+        }
+    }
+
     fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
         let slots = self.slots.unwrap_or(ctx.max_delay);
         if slots > deer_core::delay::MAX_DELAY {

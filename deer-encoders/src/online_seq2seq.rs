@@ -13,8 +13,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use deer_core::agent::{Metrics, Transition};
+use deer_core::delay::MAX_DELAY;
 use deer_core::trajectories::Episode;
-use deer_core::{Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result, Trajectories};
+use deer_core::{
+    Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result, Trajectories, bounds,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::info_state_dataset::InfoStateDataset;
@@ -53,15 +56,22 @@ fn default_refit_every() -> u64 {
 
 #[typetag::serde(name = "online_seq2seq")]
 impl EncoderSpec for OnlineSeq2SeqSpec {
-    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
-        self.model.0.validate()?;
+    fn validate(&self) -> Result<()> {
+        bounds::in_table("[encoder.model]", self.model.0.validate())?;
         self.train.validate("[encoder.train]")?;
-        validate_fraction("validation_fraction", self.validation_fraction)?;
-        if self.refit_every == 0 {
-            return Err(Error::spec(
-                "online_seq2seq: refit_every must be at least 1",
-            ));
+        validate_fraction(
+            "online_seq2seq: validation_fraction",
+            self.validation_fraction,
+        )?;
+        bounds::count("online_seq2seq: refit_every", self.refit_every, 1)?;
+        if let Some(max_delay) = self.max_delay {
+            bounds::size("online_seq2seq: max_delay", max_delay, 1, MAX_DELAY)?;
         }
+        Ok(())
+    }
+
+    fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
+        self.validate()?;
         let max_delay = self.max_delay.unwrap_or(ctx.max_delay).max(1);
         let (s, a) = (ctx.observation_space.dim(), ctx.action_space.dim());
         let model = self.model.0.build(s, a, ctx.seed)?;

@@ -30,16 +30,11 @@ pub struct PretrainedSeq2Seq {
 }
 
 impl PretrainedSeq2Seq {
-    /// The checkpoint folder; an error if the pretraining artifact is not built yet.
-    fn resolve(&self, store: &ArtifactStore) -> Result<PathBuf> {
+    /// Checks that exactly one source is given, and the source itself.
+    fn validate(&self) -> Result<()> {
         match (&self.checkpoint, &self.pretrain) {
-            (Some(dir), None) => Ok(dir.clone()),
-            (None, Some(pretrain)) => pretrain.built_artifact(store)?.ok_or_else(|| {
-                Error::spec(format!(
-                    "the encoder's pretraining (in {}) has not run yet; `deer run` runs it first",
-                    store.root().display()
-                ))
-            }),
+            (Some(dir), None) => deer_core::bounds::path("checkpoint", dir),
+            (None, Some(pretrain)) => pretrain.validate_in(Some("encoder.pretrain")),
             _ => Err(Error::spec(
                 "a seq2seq encoder needs either `checkpoint` (a pretraining folder) or \
                  [encoder.pretrain] (a pretraining spec), not both or neither",
@@ -47,10 +42,25 @@ impl PretrainedSeq2Seq {
         }
     }
 
+    /// The checkpoint folder; an error if the pretraining artifact is not built yet.
+    fn resolve(&self, store: &ArtifactStore) -> Result<PathBuf> {
+        self.validate()?;
+        match (&self.checkpoint, &self.pretrain) {
+            (Some(dir), _) => Ok(dir.clone()),
+            (None, None) => Err(Error::spec("a seq2seq encoder needs a source")),
+            (None, Some(pretrain)) => pretrain.built_artifact(store)?.ok_or_else(|| {
+                Error::spec(format!(
+                    "the encoder's pretraining (in {}) has not run yet; `deer run` runs it first",
+                    store.root().display()
+                ))
+            }),
+        }
+    }
+
     fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
         match &self.pretrain {
             Some(pretrain) => {
-                pretrain.validate()?;
+                pretrain.validate_in(Some("encoder.pretrain"))?;
                 pretrain.build_artifact(store, progress).map(|_| ())
             }
             None => Ok(()),
@@ -78,6 +88,10 @@ macro_rules! seq2seq_encoder_plugin {
 
         #[typetag::serde(name = $name)]
         impl EncoderSpec for $spec {
+            fn validate(&self) -> Result<()> {
+                self.0.validate()
+            }
+
             fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
                 let dir = self.0.resolve(&ArtifactStore::from_env())?;
                 Ok(Box::new(Seq2SeqEncoder::load(&dir, ctx, $output)?))

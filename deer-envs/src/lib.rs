@@ -11,4 +11,6 @@ pub mod pendulum;
 #[cfg(feature = "python")]
 pub mod python;
 
+mod spec_fields;
+
 pub use pendulum::{Pendulum, PendulumSpec};

@@ -50,18 +50,12 @@ impl Default for PendulumSpec {
 
 #[typetag::serde(name = "pendulum")]
 impl EnvSpec for PendulumSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
-        if !self.g.is_finite() {
-            return Err(Error::spec(format!(
-                "pendulum: g = {} must be finite",
-                self.g
-            )));
-        }
-        if self.max_episode_steps == 0 {
-            return Err(Error::spec(
-                "pendulum: max_episode_steps must be at least 1",
-            ));
-        }
+        self.validate()?;
         Ok(Box::new(TimeLimit::new(
             Pendulum::new(self.g),
             self.max_episode_steps,

@@ -17,6 +17,29 @@ pub struct AdamSettings {
     pub eps: f32,
 }
 
+impl AdamSettings {
+    /// Checks the settings (`field` names the table in errors): β₁ and β₂ in `[0, 1)`,
+    /// ε in `(0, 1]`. Each is an `f32`, so a value too large for one (`1e39`) reads as
+    /// infinity and is refused here too.
+    pub fn validate(&self, field: &str) -> deer_core::Result<()> {
+        use std::ops::Bound::{Excluded, Included};
+        for (name, v) in [("beta1", self.beta1), ("beta2", self.beta2)] {
+            deer_core::bounds::real(
+                &format!("{field}.{name}"),
+                f64::from(v),
+                Included(0.0),
+                Excluded(1.0),
+            )?;
+        }
+        deer_core::bounds::real(
+            &format!("{field}.eps"),
+            f64::from(self.eps),
+            Excluded(0.0),
+            Included(1.0),
+        )
+    }
+}
+
 impl Default for AdamSettings {
     fn default() -> Self {
         Self {

@@ -71,9 +71,9 @@ impl WeightsFile {
         }
     }
 
-    /// The array `name`, which must be `f32` of `shape`.
+    /// The array `name`, which must be `f32` of `shape`, every value finite.
     pub fn get(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
-        self.file.f32s(name, shape)
+        self.file.finite_f32s(name, shape)
     }
 }
 

@@ -101,11 +101,11 @@ pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
     let mut target = sac.target.clone();
     let weights = |name: &str| TensorFile::read(&dir.join(name), WEIGHTS_FORMAT, "SAC weights");
     let file = weights("actor.safetensors")?;
-    actor.set_named(&mut |name, shape| file.f32s(name, shape))?;
+    actor.set_named(&mut |name, shape| file.finite_f32s(name, shape))?;
     let file = weights("critic.safetensors")?;
-    critic.set_named(&mut |name, shape| file.f32s(name, shape))?;
+    critic.set_named(&mut |name, shape| file.finite_f32s(name, shape))?;
     let file = weights("critic_target.safetensors")?;
-    target.set_named(&mut |name, shape| file.f32s(name, shape))?;
+    target.set_named(&mut |name, shape| file.finite_f32s(name, shape))?;
     let file = TensorFile::read(
         &dir.join(OPTIMIZER_FILE),
         OPTIMIZER_FORMAT,
@@ -113,8 +113,8 @@ pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
     )?;
     let moments = |name: &str, len: usize, t: u64| -> Result<SliceAdam> {
         Ok(SliceAdam {
-            m: file.f32s(&format!("{name}.m"), &[len])?,
-            v: file.f32s(&format!("{name}.v"), &[len])?,
+            m: file.finite_f32s(&format!("{name}.m"), &[len])?,
+            v: file.finite_f32s(&format!("{name}.v"), &[len])?,
             t,
         })
     };

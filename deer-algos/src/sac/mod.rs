@@ -15,7 +15,9 @@ use std::path::Path;
 
 use deer_core::agent::{ActMode, Agent, AgentContext, Metrics, Transition};
 use deer_core::replay::{Batch, ReplayBuffer};
-use deer_core::{AgentSpec, Error, InfoState, Result};
+use std::ops::Bound::{Excluded, Unbounded};
+
+use deer_core::{AgentSpec, Error, InfoState, MemoryEstimate, Result, bounds};
 use deer_nn::{AdamSettings, ScalarAdam, SliceAdam};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -80,48 +82,89 @@ impl Default for SacSpec {
 }
 
 impl SacSpec {
-    fn validate(&self) -> Result<()> {
-        let bad = |msg: String| Err(Error::spec(format!("sac: {msg}")));
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return bad(format!(
-                "hidden = {:?} needs at least one non-zero width",
-                self.hidden
-            ));
-        }
-        if self.batch_size == 0 || self.buffer_size == 0 {
-            return bad("batch_size and buffer_size must be at least 1".into());
-        }
-        if self.policy_frequency == 0 || self.target_network_frequency == 0 {
-            return bad("policy_frequency and target_network_frequency must be at least 1".into());
-        }
-        for (name, v, lo, hi) in [("gamma", self.gamma, 0.0, 1.0), ("tau", self.tau, 0.0, 1.0)] {
-            if !(lo..=hi).contains(&v) {
-                return bad(format!("{name} = {v} must be in [{lo}, {hi}]"));
-            }
-        }
-        for (name, v) in [("policy_lr", self.policy_lr), ("q_lr", self.q_lr)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(format!("{name} = {v} must be finite and non-negative"));
-            }
-        }
-        let alpha_ok = self.alpha.is_finite() && self.alpha > 0.0;
-        if !self.autotune && !alpha_ok {
-            return bad(format!(
-                "alpha = {} must be finite and positive (the agent keeps log α; for \
-                 practically no entropy bonus use a tiny value such as 1e-8)",
-                self.alpha
-            ));
-        }
-        Ok(())
+    /// The parameters of the actor and of one critic for `obs_dim` inputs and
+    /// `action_dim` actions (the actor has a mean and a log-std head).
+    fn parameter_counts(&self, obs_dim: usize, action_dim: usize) -> (u128, u128) {
+        let mlp = |inputs: usize, outputs: usize| {
+            let mut widths = vec![inputs as u128];
+            widths.extend(self.hidden.iter().map(|&h| h as u128));
+            widths.push(outputs as u128);
+            widths.windows(2).map(|w| w[0] * w[1] + w[1]).sum::<u128>()
+        };
+        (mlp(obs_dim, 2 * action_dim), mlp(obs_dim + action_dim, 1))
     }
 }
 
 #[typetag::serde(name = "sac")]
 impl AgentSpec for SacSpec {
+    fn validate(&self) -> Result<()> {
+        let field = |name: &str| format!("sac: {name}");
+        bounds::widths(&field("hidden"), &self.hidden)?;
+        bounds::size(
+            &field("buffer_size"),
+            self.buffer_size,
+            1,
+            bounds::MAX_CAPACITY,
+        )?;
+        bounds::size(&field("batch_size"), self.batch_size, 1, bounds::MAX_BATCH)?;
+        bounds::size(
+            &field("learning_starts"),
+            self.learning_starts,
+            0,
+            bounds::MAX_CAPACITY,
+        )?;
+        for (name, v) in [
+            ("policy_frequency", self.policy_frequency),
+            ("target_network_frequency", self.target_network_frequency),
+        ] {
+            bounds::size(&field(name), v, 1, MAX_FREQUENCY)?;
+        }
+        bounds::probability(&field("gamma"), self.gamma)?;
+        bounds::probability(&field("tau"), self.tau)?;
+        bounds::learning_rate(&field("policy_lr"), self.policy_lr)?;
+        bounds::learning_rate(&field("q_lr"), self.q_lr)?;
+        self.adam.validate(&field("adam"))?;
+        if !self.autotune {
+            bounds::real(&field("alpha"), self.alpha, Excluded(0.0), Unbounded).map_err(|e| {
+                Error::spec(format!(
+                    "{e} (the agent keeps log α; for practically no entropy bonus use a \
+                     tiny value such as 1e-8)"
+                ))
+            })?;
+        }
+        Ok(())
+    }
+
+    fn memory(&self, ctx: &AgentContext) -> MemoryEstimate {
+        let (o, a) = (ctx.obs_dim as u128, ctx.action_space.dim() as u128);
+        let (actor, critic) = self.parameter_counts(ctx.obs_dim, ctx.action_space.dim());
+        let widest = self.hidden.iter().map(|&h| h as u128).sum::<u128>() + o + a;
+        MemoryEstimate::new()
+            // obs, next_obs, action and reward as f32, two flags as bytes.
+            .bytes(
+                "the replay buffer (sac: buffer_size)",
+                u64::try_from((self.buffer_size as u128).saturating_mul((2 * o + a + 1) * 4 + 2))
+                    .unwrap_or(u64::MAX),
+            )
+            // Weights, gradients and Adam's two moments; the target critics.
+            .floats(
+                "the networks (sac: hidden)",
+                4 * (actor + 2 * critic) + 2 * critic,
+            )
+            // A batch and every layer's activations and gradients in the update.
+            .floats(
+                "the update's batch (sac: batch_size)",
+                (self.batch_size as u128).saturating_mul(8 * widest),
+            )
+    }
+
     fn build(&self, ctx: &AgentContext) -> Result<Box<dyn deer_core::Agent>> {
         Ok(Box::new(Sac::new(self.clone(), ctx)?))
     }
 }
+
+/// The most updates between policy (or target) updates.
+const MAX_FREQUENCY: usize = 1 << 20;
 
 deer_core::register_plugin!(
     Agent,

@@ -17,13 +17,18 @@ pub struct ConstantDelaySpec {
 
 #[typetag::serde(name = "constant")]
 impl DelaySpec for ConstantDelaySpec {
-    fn build(&self) -> Result<Box<dyn DelayModel>> {
+    fn validate(&self) -> Result<()> {
         if self.delay > MAX_DELAY {
             return Err(Error::spec(format!(
                 "constant: delay = {} exceeds the largest supported delay {MAX_DELAY}",
                 self.delay
             )));
         }
+        Ok(())
+    }
+
+    fn build(&self) -> Result<Box<dyn DelayModel>> {
+        self.validate()?;
         Ok(Box::new(ConstantDelay { delay: self.delay }))
     }
 

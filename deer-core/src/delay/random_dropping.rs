@@ -24,7 +24,8 @@ pub struct RandomDroppingSpec {
     pub mu: f64,
 }
 
-impl RandomDroppingSpec {
+#[typetag::serde(name = "random_dropping")]
+impl DelaySpec for RandomDroppingSpec {
     fn validate(&self) -> Result<()> {
         if self
             .d_i
@@ -58,10 +59,7 @@ impl RandomDroppingSpec {
         }
         Ok(())
     }
-}
 
-#[typetag::serde(name = "random_dropping")]
-impl DelaySpec for RandomDroppingSpec {
     fn build(&self) -> Result<Box<dyn DelayModel>> {
         Ok(Box::new(RandomDropping::new(self.d_i, self.d_m, self.mu)?))
     }

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use deer_core::run_dir::RunDir;
-use deer_core::{Error, Result};
+use deer_core::{Error, Result, bounds, manifest};
 use serde::{Deserialize, Serialize};
 
 use crate::seq2seq_model::{ModelSpec, Seq2SeqModel};
@@ -31,7 +31,8 @@ pub struct ModelInfo {
 }
 
 impl ModelInfo {
-    /// Writes `model` and this description into `dir` (weights last).
+    /// Writes `model` and this description into `dir` (weights last), then the hashes of
+    /// every file in `dir` ([`deer_core::manifest`]), which [`ModelInfo::load`] checks.
     pub fn save(&self, model: &dyn Seq2SeqModel, dir: &Path) -> Result<()> {
         let text = toml::to_string(self)
             .map_err(|e| Error::Other(format!("cannot write the model's description: {e}")))?;
@@ -39,7 +40,16 @@ impl ModelInfo {
         let tmp = weights.with_extension("partial");
         model.save(&tmp)?;
         RunDir::write_atomic(&dir.join(MODEL_INFO_FILE), text.as_bytes())?;
-        std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))
+        std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
+        manifest::write(dir)
+    }
+
+    /// Checks the sizes (a hand-edited `model.toml` must not ask for terabytes).
+    fn validate(&self) -> Result<()> {
+        bounds::size("state_dim", self.state_dim, 1, bounds::MAX_DIM)?;
+        bounds::size("action_dim", self.action_dim, 1, bounds::MAX_DIM)?;
+        bounds::size("max_delay", self.max_delay, 1, deer_core::delay::MAX_DELAY)?;
+        bounds::in_table("[model]", self.model.0.validate())
     }
 
     /// The model of the checkpoint in `dir` (a pretraining folder).
@@ -52,11 +62,17 @@ impl ModelInfo {
                 dir.display()
             ))
         })?;
+        if manifest::verify(dir)? == manifest::Verified::NoManifest {
+            log::warn!(
+                "{} has no {} (written by a deer from before pretrained models were \
+                 hashed): its files cannot be checked for corruption",
+                dir.display(),
+                manifest::MANIFEST_FILE
+            );
+        }
         let info: ModelInfo =
             toml::from_str(&text).map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
-        info.model
-            .0
-            .validate()
+        info.validate()
             .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
         let mut model = info.model.0.build(info.state_dim, info.action_dim, 0)?;
         model.load(&dir.join(MODEL_FILE))?;
@@ -108,9 +124,14 @@ mod tests {
             loaded.row_errors(&batch).unwrap(),
             original.row_errors(&batch).unwrap()
         );
-        // A model.toml written before models were plugins names no type: a GRU.
+        // Edited after it was written: refused, naming the file.
         let untyped = text.replace("type = \"gru\"\n", "");
-        std::fs::write(dir.path().join(MODEL_INFO_FILE), untyped).unwrap();
+        std::fs::write(dir.path().join(MODEL_INFO_FILE), &untyped).unwrap();
+        let e = ModelInfo::load(dir.path()).err().unwrap().to_string();
+        assert!(e.contains("model.toml: corrupt: its SHA-256 is"), "{e}");
+        // A model.toml written before models were plugins (and before manifests) names no
+        // type: a GRU.
+        std::fs::remove_file(dir.path().join(manifest::MANIFEST_FILE)).unwrap();
         let (old, _) = ModelInfo::load(dir.path()).unwrap();
         assert_eq!(old.model.0.typetag_name(), "gru");
         // A folder whose weights never landed is no checkpoint.

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use deer_core::metrics::MetricsWriter;
 use deer_core::progress::Progress;
 use deer_core::run_dir::RunDir;
-use deer_core::{ArtifactStore, DatasetSpec, Error, Result, Trajectories};
+use deer_core::{ArtifactStore, DatasetSpec, Error, Result, Trajectories, bounds};
 use deer_nn::AdamSettings;
 use serde::{Deserialize, Serialize};
 
@@ -87,37 +87,45 @@ pub struct PretrainSettings {
 impl PretrainSettings {
     /// Checks the settings; `table` names where they are in errors (`[train]`).
     pub fn validate(&self, table: &str) -> Result<()> {
-        if self.epochs == 0 || self.batch_size == 0 {
-            return Err(Error::spec(format!(
-                "{table} epochs and batch_size must be at least 1, got {} and {}",
-                self.epochs, self.batch_size
-            )));
-        }
-        if !(0.0..=1.0).contains(&self.true_state_probability) {
-            return Err(Error::spec(format!(
-                "{table} true_state_probability must be in [0, 1], got {}",
-                self.true_state_probability
-            )));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(Error::spec(format!(
-                "{table} lr must be positive, got {}",
-                self.lr
-            )));
-        }
-        Ok(())
+        let field = |name: &str| format!("{table} {name}");
+        let max_count = bounds::MAX_COUNT as usize;
+        bounds::size(&field("epochs"), self.epochs, 1, max_count)?;
+        bounds::size(&field("patience"), self.patience, 0, max_count)?;
+        bounds::size(&field("batch_size"), self.batch_size, 1, bounds::MAX_BATCH)?;
+        bounds::size(
+            &field("batches_per_epoch"),
+            self.batches_per_epoch,
+            0,
+            max_count,
+        )?;
+        bounds::size(
+            &field("validation_pairs"),
+            self.validation_pairs,
+            0,
+            max_count,
+        )?;
+        bounds::real(
+            &field("lr"),
+            self.lr,
+            std::ops::Bound::Excluded(0.0),
+            std::ops::Bound::Included(1.0),
+        )?;
+        self.adam.validate(&field("adam"))?;
+        bounds::probability(
+            &field("true_state_probability"),
+            self.true_state_probability,
+        )
     }
 }
 
 /// Checks a validation fraction (`field` names it in errors).
 pub(crate) fn validate_fraction(field: &str, fraction: f64) -> Result<()> {
-    if (0.0..1.0).contains(&fraction) {
-        Ok(())
-    } else {
-        Err(Error::spec(format!(
-            "{field} must be in [0, 1), got {fraction}"
-        )))
-    }
+    bounds::real(
+        field,
+        fraction,
+        std::ops::Bound::Included(0.0),
+        std::ops::Bound::Excluded(1.0),
+    )
 }
 
 impl Default for PretrainSettings {
@@ -166,20 +174,41 @@ impl PretrainSpec {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
-    /// Checks the settings.
+    /// Checks the settings of a pretraining spec file.
     pub fn validate(&self) -> Result<()> {
+        self.validate_in(None)
+    }
+
+    /// Checks the settings of a pretraining spec that is the table `table` of another
+    /// spec (`encoder.pretrain`), naming its fields and subtables from there in errors.
+    pub fn validate_in(&self, table: Option<&str>) -> Result<()> {
+        let top = table.map_or_else(String::new, |t| format!("[{t}] "));
+        let sub =
+            |name: &str| table.map_or_else(|| format!("[{name}]"), |t| format!("[{t}.{name}]"));
         if self.dataset.is_some() == self.collect.is_some() {
-            return Err(Error::spec(
-                "give the pretraining data as either `dataset` (a trajectory file) or \
-                 `[collect]` (a dataset spec), not both or neither",
-            ));
+            return Err(Error::spec(format!(
+                "{top}give the pretraining data as either `dataset` (a trajectory file) or \
+                 `[collect]` (a dataset spec), not both or neither"
+            )));
         }
-        self.model.0.validate()?;
-        if self.max_delay == 0 {
-            return Err(Error::spec("max_delay must be at least 1"));
+        if let Some(path) = &self.dataset {
+            bounds::path(&format!("{top}dataset"), path)?;
         }
-        validate_fraction("validation_fraction", self.validation_fraction)?;
-        self.train.validate("[train]")
+        if let Some(collect) = &self.collect {
+            collect.validate(&sub("collect"))?;
+        }
+        bounds::in_table(&sub("model"), self.model.0.validate())?;
+        bounds::size(
+            &format!("{top}max_delay"),
+            self.max_delay,
+            1,
+            deer_core::delay::MAX_DELAY,
+        )?;
+        validate_fraction(
+            &format!("{top}validation_fraction"),
+            self.validation_fraction,
+        )?;
+        self.train.validate(&sub("train"))
     }
 
     /// The output folder's name, e.g. `pendulum-mimic__k256__d8__s0` (the model's label) (`collected__...` for

@@ -89,7 +89,12 @@ impl Default for AntSpec {
 
 #[typetag::serde(name = "ant")]
 impl EnvSpec for AntSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         MujocoEnv::boxed_with_limit(Ant::new(self.clone())?, self.max_episode_steps)
     }
 

@@ -52,7 +52,12 @@ impl Default for HalfCheetahSpec {
 
 #[typetag::serde(name = "half_cheetah")]
 impl EnvSpec for HalfCheetahSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         MujocoEnv::boxed_with_limit(HalfCheetah::new(self.clone())?, self.max_episode_steps)
     }
 

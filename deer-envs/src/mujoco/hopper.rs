@@ -73,7 +73,12 @@ impl Default for HopperSpec {
 
 #[typetag::serde(name = "hopper")]
 impl EnvSpec for HopperSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         MujocoEnv::boxed_with_limit(Hopper::new(self.clone())?, self.max_episode_steps)
     }
 

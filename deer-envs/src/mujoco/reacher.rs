@@ -45,7 +45,12 @@ impl Default for ReacherSpec {
 
 #[typetag::serde(name = "reacher")]
 impl EnvSpec for ReacherSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         MujocoEnv::boxed_with_limit(Reacher::new(self.clone())?, self.max_episode_steps)
     }
 

@@ -52,7 +52,12 @@ impl Default for SwimmerSpec {
 
 #[typetag::serde(name = "swimmer")]
 impl EnvSpec for SwimmerSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         MujocoEnv::boxed_with_limit(Swimmer::new(self.clone())?, self.max_episode_steps)
     }
 

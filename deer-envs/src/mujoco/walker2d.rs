@@ -65,7 +65,12 @@ impl Default for Walker2dSpec {
 
 #[typetag::serde(name = "walker2d")]
 impl EnvSpec for Walker2dSpec {
+    fn validate(&self) -> Result<()> {
+        crate::spec_fields::validate_native(self)
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         MujocoEnv::boxed_with_limit(Walker2d::new(self.clone())?, self.max_episode_steps)
     }
 

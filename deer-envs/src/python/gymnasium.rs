@@ -35,7 +35,20 @@ pub struct GymnasiumSpec {
 
 #[typetag::serde(name = "gymnasium")]
 impl EnvSpec for GymnasiumSpec {
+    fn validate(&self) -> Result<()> {
+        if self.id.trim().is_empty() {
+            return Err(deer_core::Error::spec(
+                "gymnasium: id is empty: give a registered env id, e.g. \"Pendulum-v1\"",
+            ));
+        }
+        if let Some(steps) = self.max_episode_steps {
+            deer_core::bounds::count("gymnasium: max_episode_steps", steps, 1)?;
+        }
+        Ok(())
+    }
+
     fn build(&self) -> Result<Box<dyn Env>> {
+        self.validate()?;
         Ok(Box::new(GymnasiumEnv::make(self)?))
     }
 

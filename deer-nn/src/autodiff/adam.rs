@@ -83,8 +83,8 @@ impl Adam {
         let len = file.number("parameters")?;
         let steps = file.number("steps")?;
         self.state = SliceAdam {
-            m: file.f32s("m", &[len])?,
-            v: file.f32s("v", &[len])?,
+            m: file.finite_f32s("m", &[len])?,
+            v: file.finite_f32s("v", &[len])?,
             t: steps as u64,
         };
         Ok(())

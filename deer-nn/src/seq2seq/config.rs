@@ -1,6 +1,6 @@
 //! [`Seq2SeqConfig`]: the seq2seq's sizes and the choices the paper leaves open.
 
-use deer_core::{Error, Result};
+use deer_core::Result;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -57,15 +57,11 @@ impl Default for Seq2SeqConfig {
 }
 
 impl Seq2SeqConfig {
-    /// Checks the sizes.
+    /// Checks the sizes: `hidden` and `embedding` in `1..=`[`deer_core::bounds::MAX_WIDTH`].
     pub fn validate(&self) -> Result<()> {
-        if self.hidden == 0 || self.embedding == 0 {
-            return Err(Error::spec(format!(
-                "seq2seq: hidden ({}) and embedding ({}) must be at least 1",
-                self.hidden, self.embedding
-            )));
-        }
-        Ok(())
+        use deer_core::bounds::{MAX_WIDTH, size};
+        size("hidden", self.hidden, 1, MAX_WIDTH)?;
+        size("embedding", self.embedding, 1, MAX_WIDTH)
     }
 
     /// A network for `state_dim`-d states and `action_dim`-d actions, initialised as
