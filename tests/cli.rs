@@ -36,40 +36,27 @@ fn list_prints_every_builtin_plugin_by_kind() {
 #[test]
 fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut configs = Vec::new();
-    for folder in [
-        "configs",
-        "configs/datasets",
-        "configs/pretrain",
-        "configs/experiments",
-    ] {
-        if let Ok(entries) = std::fs::read_dir(root.join(folder)) {
-            configs.extend(entries.map(|e| e.unwrap().path()));
-        }
-    }
-    assert!(configs.len() > 20, "{configs:?}");
+    let configs = common::shipped_configs();
+    assert!(
+        configs.len() > 20 || !cfg!(all(feature = "mujoco", feature = "python")),
+        "{configs:?}"
+    );
     for path in configs {
-        if path.extension().is_some_and(|e| e == "toml") && !path.ends_with("delay-example.toml") {
-            // Built without MuJoCo or Python, the configs that use them cannot build.
-            let text = std::fs::read_to_string(&path).unwrap();
-            let needs_features = [
-                "half_cheetah",
-                "hopper",
-                "walker2d",
-                "ant",
-                "swimmer",
-                "reacher",
-                "gymnasium",
-            ]
-            .iter()
-            .any(|env| text.contains(&format!("type = \"{env}\"")));
-            if needs_features && !cfg!(all(feature = "mujoco", feature = "python")) {
-                continue;
-            }
-            let out = deer(&["check", path.to_str().unwrap()], root);
-            assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
-            assert!(stdout(&out).starts_with("ok: "), "{}", stdout(&out));
+        let out = deer(&["check", path.to_str().unwrap()], root);
+        if path.ends_with("pretrain/pendulum.toml") && !root.join("datasets").exists() {
+            // Its dataset is collected first (the config says so): check says it is missing.
+            assert_eq!(out.status.code(), Some(2));
+            assert!(
+                stderr(&out).contains(
+                    "dataset = \"datasets/pendulum-mimic.safetensors\": no such file or folder"
+                ),
+                "{}",
+                stderr(&out)
+            );
+            continue;
         }
+        assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
+        assert!(stdout(&out).starts_with("ok: "), "{}", stdout(&out));
     }
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");

@@ -139,6 +139,26 @@ pub fn in_table<T>(table: &str, result: Result<T>) -> Result<T> {
     })
 }
 
+/// Checks that a path field names something that exists (relative paths are from the
+/// working folder, which the error says).
+pub fn existing_path(field: &str, value: &std::path::Path) -> Result<()> {
+    path(field, value)?;
+    if value.exists() {
+        return Ok(());
+    }
+    let from = if value.is_relative() {
+        std::env::current_dir()
+            .map(|d| format!(" (relative to the working folder {})", d.display()))
+            .unwrap_or_default()
+    } else {
+        String::new()
+    };
+    Err(Error::spec(format!(
+        "{field} = \"{}\": no such file or folder{from}",
+        value.display()
+    )))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -169,7 +189,10 @@ mod tests {
             assert!(probability("mu", bad).is_err(), "{bad}");
         }
         let e = real("beta1", 1.0, Bound::Included(0.0), Bound::Excluded(1.0)).unwrap_err();
-        assert_eq!(e.to_string(), "beta1 = 1.0 must be a finite number in [0, 1)");
+        assert_eq!(
+            e.to_string(),
+            "beta1 = 1.0 must be a finite number in [0, 1)"
+        );
         let e = real("eps", f64::NAN, Bound::Excluded(0.0), Bound::Unbounded).unwrap_err();
         assert_eq!(
             e.to_string(),
@@ -181,6 +204,13 @@ mod tests {
         assert!(range("healthy_z_range", 1.0, 0.5).is_err());
         assert!(range("healthy_z_range", f64::NAN, 1.0).is_err());
         assert!(path("checkpoint", std::path::Path::new("")).is_err());
+        let e = existing_path("dataset", std::path::Path::new("no/such.safetensors"));
+        assert!(
+            e.unwrap_err()
+                .to_string()
+                .starts_with("dataset = \"no/such.safetensors\": no such")
+        );
+        assert!(existing_path("dataset", std::path::Path::new(".")).is_ok());
     }
 
     #[test]

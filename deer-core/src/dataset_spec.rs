@@ -161,7 +161,9 @@ impl DatasetSpec {
             bounds::count(&format!("{at} episodes"), source.episodes(), 0)?;
             match source {
                 SourceSpec::Random { .. } => {}
-                SourceSpec::Checkpoint { run, .. } => bounds::path(&format!("{at} run"), run)?,
+                SourceSpec::Checkpoint { run, .. } => {
+                    bounds::existing_path(&format!("{at} run"), run)?
+                }
                 SourceSpec::Expert { train, .. } => {
                     bounds::in_table(&format!("{at} train:"), train.validate())?
                 }
@@ -390,9 +392,13 @@ mod tests {
 
     #[test]
     fn sources_parse_by_policy_and_bad_ones_are_named() {
+        let run = tempfile::tempdir().unwrap();
         let spec = DatasetSpec::from_toml_str(
-            "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"random\"\nepisodes = 3\n\
-             [[sources]]\npolicy = \"checkpoint\"\nrun = \"runs/x\"\nepisodes = 1\n",
+            &format!(
+                "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"random\"\nepisodes = 3\n\
+                 [[sources]]\npolicy = \"checkpoint\"\nrun = {:?}\nepisodes = 1\n",
+                run.path()
+            ),
             "d.toml",
         )
         .unwrap();
@@ -437,9 +443,11 @@ mod tests {
         let missing = DatasetSpec::from_toml_str(
             "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"checkpoint\"\nrun = \"/no/such/run\"\nepisodes = 1\n",
             "d.toml",
-        )
-        .unwrap();
-        let err = missing.collect(&store, false).unwrap_err().to_string();
-        assert!(err.contains("/no/such/run"), "{err}");
+        );
+        let err = missing.unwrap_err().to_string();
+        assert!(
+            err.starts_with("d.toml: [[sources]] #1 run = \"/no/such/run\": no such file"),
+            "{err}"
+        );
     }
 }

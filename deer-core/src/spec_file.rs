@@ -205,7 +205,7 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
     let Some(span) = err.span() else {
         // No position (an error from inside a file that is one plugin table): find the
         // quoted key or value before any table header.
-        return match key_line_in_table(&lines, 0, message) {
+        return match key_line_in_table(&lines, 0, message, None) {
             Some(line) => format!(
                 "{origin}:{}: {message}{hint}\n    {}",
                 line + 1,
@@ -215,16 +215,12 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
         };
     };
     let mut line = text[..span.start.min(text.len())].matches('\n').count();
-    let header = lines
-        .get(line)
-        .and_then(|l| l.trim().strip_prefix('['))
-        .and_then(|h| h.split(']').next())
-        .map(|h| h.trim().to_string());
+    let header = lines.get(line).and_then(|l| header_name(l));
     // An unknown top-level table (`[trian]`) is reported at its own header: it is not "in"
     // it. (A key inside the table with the table's own name is an ordinary unknown field.)
     let unknown_table = header.as_deref().is_some_and(|h| {
         message.starts_with(&format!("unknown field `{h}`"))
-            && key_line_in_table(&lines, line + 1, message).is_none()
+            && key_line_in_table(&lines, line + 1, message, Some(h)).is_none()
     });
     // A plugin table's error points at its header, or at the start of a file that is
     // itself one plugin table: look for the quoted key or value below it.
@@ -237,13 +233,22 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
     } else {
         None
     };
-    if let Some(found) = search_from.and_then(|from| key_line_in_table(&lines, from, message)) {
+    if let Some(found) =
+        search_from.and_then(|from| key_line_in_table(&lines, from, message, header.as_deref()))
+    {
         line = found;
     }
-    let table = header
-        .filter(|_| !unknown_table)
-        .map(|h| format!("in [{h}]: "))
-        .unwrap_or_default();
+    // The table the line is in: the plugin table's, or one of its subtables'.
+    let table = if unknown_table {
+        String::new()
+    } else {
+        lines[..=line.min(lines.len().saturating_sub(1))]
+            .iter()
+            .rev()
+            .find_map(|l| header_label(l))
+            .map(|h| format!("in {h}: "))
+            .unwrap_or_default()
+    };
     let source = lines.get(line).map(|l| l.trim()).unwrap_or_default();
     format!(
         "{origin}:{}: {table}{message}{hint}\n    {source}",
@@ -251,10 +256,49 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
     )
 }
 
-/// The line, from `from` to the next table header, of the key or value the serde
-/// `message` quotes (`unknown field `x``, a leading `` `x`: ``, `integer `-1``,
-/// `string "x"`...). Values must match whole; comment lines are skipped.
-fn key_line_in_table(lines: &[&str], from: usize, message: &str) -> Option<usize> {
+/// The name of the table a header line opens: `encoder.pretrain` for `[encoder.pretrain]`
+/// and `sources` for `[[sources]]`; `None` for other lines.
+fn header_name(line: &str) -> Option<String> {
+    let trimmed = line.trim();
+    trimmed.starts_with('[').then(|| {
+        trimmed
+            .trim_start_matches('[')
+            .split(']')
+            .next()
+            .unwrap_or_default()
+            .trim()
+            .to_string()
+    })
+}
+
+/// A header line as written, without comments: `[encoder.pretrain]`, `[[sources]]`.
+fn header_label(line: &str) -> Option<String> {
+    let name = header_name(line)?;
+    Some(if line.trim().starts_with("[[") {
+        format!("[[{name}]]")
+    } else {
+        format!("[{name}]")
+    })
+}
+
+/// The line, from `from` to the end of `table` (its subtables, such as
+/// `[encoder.pretrain]` of `[encoder]`, and the later elements of an array of tables
+/// included; the next table header when `table` is
+/// `None`), of the key or value the serde `message` quotes (`unknown field `x``, a leading
+/// `` `x`: ``, `integer `-1``, `string "x"`...). Values must match whole; comment lines
+/// are skipped.
+fn key_line_in_table(
+    lines: &[&str],
+    from: usize,
+    message: &str,
+    table: Option<&str>,
+) -> Option<usize> {
+    let inside = |line: &str| match (header_name(line), table) {
+        (None, _) => true,
+        // `h == t`: the next element of an array of tables (`[[sources]]`).
+        (Some(h), Some(t)) => h == t || h.starts_with(&format!("{t}.")),
+        (Some(_), None) => false,
+    };
     let quoted = |open: &str, close: char| -> Option<String> {
         let rest = message.split(open).nth(1)?;
         rest.split(close).next().map(str::to_string)
@@ -273,8 +317,8 @@ fn key_line_in_table(lines: &[&str], from: usize, message: &str) -> Option<usize
         .iter()
         .enumerate()
         .skip(from)
-        .take_while(|(_, l)| !l.trim_start().starts_with('['))
-        .filter(|(_, l)| !l.trim_start().starts_with('#'))
+        .take_while(|(_, l)| inside(l))
+        .filter(|(_, l)| !l.trim_start().starts_with(['#', '[']))
         .find(|(_, l)| {
             let Some((key, val)) = l.split_once('=') else {
                 return false;
@@ -375,10 +419,35 @@ mod tests {
             "mu = 0.5",
         ];
         assert_eq!(
-            key_line_in_table(&lines, 1, "invalid value: integer `1`"),
+            key_line_in_table(&lines, 1, "invalid value: integer `1`", Some("delay")),
             Some(3)
         );
-        assert_eq!(key_line_in_table(&lines, 1, "`mu`: bad"), Some(4));
+        assert_eq!(
+            key_line_in_table(&lines, 1, "`mu`: bad", Some("delay")),
+            Some(4)
+        );
+        // A table's subtables are searched too, and the error names the subtable.
+        let lines = [
+            "[encoder]",
+            "type = \"x\"",
+            "[encoder.train]",
+            "epochs = -1",
+            "[agent]",
+        ];
+        let message = "invalid value: integer `-1`, expected usize";
+        assert_eq!(
+            key_line_in_table(&lines, 1, message, Some("encoder")),
+            Some(3)
+        );
+        assert_eq!(key_line_in_table(&lines, 1, message, None), None);
+        assert_eq!(
+            header_label("[[sources]] # two"),
+            Some("[[sources]]".into())
+        );
+        assert_eq!(
+            header_label("[encoder.train]"),
+            Some("[encoder.train]".into())
+        );
         let text = "[env]\ntype = \"index\"\n[delay]\ntype = \"random_dropping\"\ndelay = 3\n";
         let err = toml::from_str::<crate::RunSpec>(text).err().unwrap();
         let msg = describe(text, "f.toml", &err);

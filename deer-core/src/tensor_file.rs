@@ -110,6 +110,7 @@ pub struct TensorFile {
     kind: String,
     bytes: Vec<u8>,
     metadata: BTreeMap<String, String>,
+    hashed: bool,
 }
 
 impl TensorFile {
@@ -136,6 +137,7 @@ impl TensorFile {
             kind: kind.to_string(),
             bytes,
             metadata: BTreeMap::new(),
+            hashed: false,
         };
         let (_, header) =
             SafeTensors::read_metadata(&file.bytes).map_err(|e| file.corrupt(&e.to_string()))?;
@@ -146,6 +148,7 @@ impl TensorFile {
             .into_iter()
             .collect();
         if let Some(expected) = file.metadata.remove(HASH_KEY) {
+            file.hashed = true;
             let tensors =
                 SafeTensors::deserialize(&file.bytes).map_err(|e| file.corrupt(&e.to_string()))?;
             let views = tensors.iter().collect::<Vec<_>>();
@@ -171,6 +174,12 @@ impl TensorFile {
             self.path.display(),
             self.kind
         ))
+    }
+
+    /// Whether the file carried the hash of its arrays (every file this deer writes does;
+    /// those of a deer from before did not), which [`TensorFile::open`] checked.
+    pub fn hashed(&self) -> bool {
+        self.hashed
     }
 
     /// The file's metadata.

@@ -272,7 +272,16 @@ fn resume_point(run: &RunDir) -> Result<(PathBuf, TrainerState, u64)> {
 /// Checks the checkpoint's files against its manifest, and that `spec` (the run's
 /// `spec.toml`) is the spec the checkpoint was taken with, but for `[train] total_steps`.
 pub(crate) fn verify_checkpoint(checkpoint: &Path, spec: &RunSpec) -> Result<()> {
+    let path = checkpoint.join(CHECKPOINT_SPEC_FILE);
     if manifest::verify(checkpoint)? == manifest::Verified::NoManifest {
+        if path.is_file() {
+            // Written by a deer that hashes its checkpoints (it saves the spec too).
+            return Err(Error::Other(format!(
+                "{}: corrupt: {} is missing",
+                checkpoint.display(),
+                manifest::MANIFEST_FILE
+            )));
+        }
         log::warn!(
             "{} has no {} (written by a deer from before checkpoints were hashed): its \
              files cannot be checked for corruption",
@@ -280,7 +289,6 @@ pub(crate) fn verify_checkpoint(checkpoint: &Path, spec: &RunSpec) -> Result<()>
             manifest::MANIFEST_FILE
         );
     }
-    let path = checkpoint.join(CHECKPOINT_SPEC_FILE);
     if !path.is_file() {
         return Ok(());
     }

@@ -33,7 +33,7 @@ impl PretrainedSeq2Seq {
     /// Checks that exactly one source is given, and the source itself.
     fn validate(&self) -> Result<()> {
         match (&self.checkpoint, &self.pretrain) {
-            (Some(dir), None) => deer_core::bounds::path("checkpoint", dir),
+            (Some(dir), None) => deer_core::bounds::existing_path("checkpoint", dir),
             (None, Some(pretrain)) => pretrain.validate_in(Some("encoder.pretrain")),
             _ => Err(Error::spec(
                 "a seq2seq encoder needs either `checkpoint` (a pretraining folder) or \

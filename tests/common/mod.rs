@@ -34,3 +34,62 @@ pub fn metrics_without_timings(run_dir: &Path) -> Vec<String> {
         .map(str::to_string)
         .collect()
 }
+
+/// Every shipped spec (`configs/` and its `datasets/`, `pretrain/` and `experiments/`)
+/// that this build can check: without MuJoCo or Python, the configs that use them are
+/// left out (and `delay-example.toml`, a bare delay table, always).
+pub fn shipped_configs() -> Vec<std::path::PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut configs = Vec::new();
+    for folder in [
+        "configs",
+        "configs/datasets",
+        "configs/pretrain",
+        "configs/experiments",
+    ] {
+        if let Ok(entries) = std::fs::read_dir(root.join(folder)) {
+            configs.extend(entries.map(|e| e.unwrap().path()));
+        }
+    }
+    configs.sort();
+    configs.retain(|path| {
+        if path.extension().is_none_or(|e| e != "toml") || path.ends_with("delay-example.toml") {
+            return false;
+        }
+        let text = std::fs::read_to_string(path).unwrap();
+        let needs_features = [
+            "half_cheetah",
+            "hopper",
+            "walker2d",
+            "ant",
+            "swimmer",
+            "reacher",
+            "gymnasium",
+        ]
+        .iter()
+        .any(|env| text.contains(&format!("type = \"{env}\"")));
+        !needs_features || cfg!(all(feature = "mujoco", feature = "python"))
+    });
+    configs
+}
+
+/// `f` of every item, two at a time (each call runs a `deer` process; CI has two cores), in
+/// the items' order.
+pub fn on_two_threads<T: Sync, R: Send>(items: &[T], f: impl Fn(usize, &T) -> R + Sync) -> Vec<R> {
+    let f = &f;
+    std::thread::scope(|scope| {
+        let halves: Vec<_> = (0..2)
+            .map(|worker| {
+                scope.spawn(move || {
+                    (worker..items.len())
+                        .step_by(2)
+                        .map(|i| (i, f(i, &items[i])))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        let mut all: Vec<(usize, R)> = halves.into_iter().flat_map(|h| h.join().unwrap()).collect();
+        all.sort_by_key(|(i, _)| *i);
+        all.into_iter().map(|(_, r)| r).collect()
+    })
+}

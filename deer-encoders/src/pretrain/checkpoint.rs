@@ -6,6 +6,7 @@
 use std::path::Path;
 
 use deer_core::run_dir::RunDir;
+use deer_core::tensor_file::TensorFile;
 use deer_core::{Error, Result, bounds, manifest};
 use serde::{Deserialize, Serialize};
 
@@ -57,12 +58,22 @@ impl ModelInfo {
         let path = dir.join(MODEL_INFO_FILE);
         let text = std::fs::read_to_string(&path).map_err(|e| {
             Error::Other(format!(
-                "{}: no pretrained seq2seq here ({e}); a pretraining that did not finish \
+                "{}: no pretrained seq2seq here ({}: {e}); a pretraining that did not finish \
                  leaves none",
-                dir.display()
+                dir.display(),
+                path.display()
             ))
         })?;
         if manifest::verify(dir)? == manifest::Verified::NoManifest {
+            let weights = dir.join(MODEL_FILE);
+            if TensorFile::open(&weights, "seq2seq weights")?.hashed() {
+                // Written by a deer that hashes what it writes: the manifest was removed.
+                return Err(Error::Other(format!(
+                    "{}: corrupt: {} is missing",
+                    dir.display(),
+                    manifest::MANIFEST_FILE
+                )));
+            }
             log::warn!(
                 "{} has no {} (written by a deer from before pretrained models were \
                  hashed): its files cannot be checked for corruption",

@@ -192,7 +192,7 @@ impl PretrainSpec {
             )));
         }
         if let Some(path) = &self.dataset {
-            bounds::path(&format!("{top}dataset"), path)?;
+            bounds::existing_path(&format!("{top}dataset"), path)?;
         }
         if let Some(collect) = &self.collect {
             collect.validate(&sub("collect"))?;
@@ -336,8 +336,16 @@ impl PretrainSpec {
 mod tests {
     use super::*;
 
+    /// Parses `text`, whose `d.safetensors` is made an existing (empty) file.
     fn parse(text: &str) -> Result<PretrainSpec> {
-        PretrainSpec::from_toml_str(text, "p.toml")
+        let dir = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
+        let dataset = dir.path().join("d.safetensors");
+        std::fs::write(&dataset, b"").map_err(|e| Error::Other(e.to_string()))?;
+        let text = text.replace(
+            "\"d.safetensors\"",
+            &format!("{:?}", dataset.display().to_string()),
+        );
+        PretrainSpec::from_toml_str(&text, "p.toml")
     }
 
     #[test]

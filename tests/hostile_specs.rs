@@ -1,0 +1,276 @@
+//! A spec fuzzer: every shipped config, one field at a time given a hostile value (huge,
+//! negative, zero, non-finite, the wrong type, empty), removed, or joined by an unknown
+//! field, and then `deer check`ed as a user would. No case may panic or abort; every
+//! refusal must name the field (or its line); the counts are printed.
+//!
+//! The cases are enumerated from the configs, then a fixed sample of them (seeded, so the
+//! same cases every run) is checked, two processes at a time. Gymnasium configs are left
+//! out (each check would start Python for a second or more); their fields are checked by
+//! the same code as the native ones, and their runtime output by `FiniteEnv`.
+
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// How many cases are checked (of the thousands the configs give).
+const SAMPLE: usize = 560;
+
+/// One mutated spec: which config, what was done to which field, and the new text.
+struct Case {
+    config: PathBuf,
+    /// The field the error should name (or `also`).
+    field: String,
+    /// Another name that will do (a renamed field's old name, as a missing field).
+    also: Option<String>,
+    mutation: String,
+    text: String,
+}
+
+/// The values a leaf of this TOML type is replaced with.
+fn hostile_values(value: &toml::Value) -> Vec<toml::Value> {
+    use toml::Value::{Array, Boolean, Float, Integer, String};
+    let text = || String("text".into());
+    match value {
+        Integer(_) => vec![
+            Integer(i64::MAX),
+            Integer(-1),
+            Integer(0),
+            Float(3e18),
+            Float(1e15),
+            text(),
+        ],
+        Float(_) => vec![
+            Float(f64::NAN),
+            Float(f64::INFINITY),
+            Float(f64::NEG_INFINITY),
+            Float(-1.0),
+            Float(1e39),
+            Float(0.0),
+            Float(1e300),
+            Integer(i64::MAX),
+            text(),
+        ],
+        String(_) => vec![
+            String(std::string::String::new()),
+            String("no_such_name".into()),
+            Integer(7),
+        ],
+        Boolean(_) => vec![String("yes".into()), Integer(2)],
+        Array(_) => vec![
+            Array(vec![]),
+            Array(vec![Integer(i64::MAX)]),
+            Array(vec![Integer(1_000_000_000)]),
+            Array(vec![String("x".into())]),
+        ],
+        _ => vec![],
+    }
+}
+
+/// Every leaf of `table` as a path of keys (array elements by index).
+fn leaves(value: &toml::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+    match value {
+        toml::Value::Table(table) => {
+            for (key, v) in table {
+                path.push(key.clone());
+                leaves(v, path, out);
+                path.pop();
+            }
+        }
+        toml::Value::Array(items)
+            if items.iter().all(toml::Value::is_table) && !items.is_empty() =>
+        {
+            for (i, v) in items.iter().enumerate() {
+                path.push(i.to_string());
+                leaves(v, path, out);
+                path.pop();
+            }
+        }
+        _ => out.push(path.clone()),
+    }
+}
+
+/// The value at `path`, mutably.
+fn at<'a>(root: &'a mut toml::Value, path: &[String]) -> &'a mut toml::Value {
+    path.iter().fold(root, |v, key| match v {
+        toml::Value::Table(t) => t.get_mut(key).unwrap(),
+        toml::Value::Array(a) => &mut a[key.parse::<usize>().unwrap()],
+        _ => unreachable!(),
+    })
+}
+
+fn cases() -> Vec<Case> {
+    let mut cases = Vec::new();
+    for config in common::shipped_configs() {
+        let text = std::fs::read_to_string(&config).unwrap();
+        if text.contains("type = \"gymnasium\"") {
+            continue;
+        }
+        // The `kind = "..."` line is not a field of the spec's tables: keep it as written.
+        let kind_line = text
+            .lines()
+            .find(|l| l.starts_with("kind ="))
+            .map(str::to_string);
+        let mut root = toml::Value::Table(toml::from_str(&text).unwrap());
+        if let toml::Value::Table(t) = &mut root {
+            t.remove("kind");
+        }
+        let mut paths = Vec::new();
+        leaves(&root, &mut Vec::new(), &mut paths);
+        let render = |value: &toml::Value| {
+            let body = toml::to_string(value).unwrap();
+            kind_line
+                .as_ref()
+                .map_or_else(|| body.clone(), |k| format!("{k}\n{body}"))
+        };
+        for path in paths {
+            let field = path.last().unwrap().clone();
+            let original = at(&mut root.clone(), &path).clone();
+            for hostile in hostile_values(&original) {
+                let mut mutated = root.clone();
+                *at(&mut mutated, &path) = hostile.clone();
+                cases.push(Case {
+                    config: config.clone(),
+                    field: field.clone(),
+                    also: None,
+                    mutation: format!("{} = {hostile}", path.join(".")),
+                    text: render(&mutated),
+                });
+            }
+            let parent_path = &path[..path.len() - 1];
+            let mut removed = root.clone();
+            let mut renamed = root.clone();
+            if let (toml::Value::Table(gone), toml::Value::Table(unknown)) =
+                (at(&mut removed, parent_path), at(&mut renamed, parent_path))
+            {
+                gone.remove(&field);
+                unknown.remove(&field);
+                unknown.insert("zz_unknown".into(), toml::Value::Integer(1));
+            } else {
+                continue;
+            }
+            cases.push(Case {
+                config: config.clone(),
+                field: "zz_unknown".into(),
+                also: Some(field.clone()),
+                mutation: format!("{} renamed zz_unknown", path.join(".")),
+                text: render(&renamed),
+            });
+            cases.push(Case {
+                config: config.clone(),
+                field: field.clone(),
+                also: None,
+                mutation: format!("{} removed", path.join(".")),
+                text: render(&removed),
+            });
+        }
+    }
+    cases
+}
+
+/// A fixed pseudo-random sample of `n` of `cases` (splitmix64, seed 13).
+fn sample(mut cases: Vec<Case>, n: usize) -> Vec<Case> {
+    let mut state = 13u64;
+    let mut next = || {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    };
+    for i in (1..cases.len()).rev() {
+        cases.swap(i, (next() % (i as u64 + 1)) as usize);
+    }
+    cases.truncate(n);
+    cases
+}
+
+/// What one check gave, or the reason it is a failure.
+fn check(case: &Case, work: &Path, index: usize) -> Result<bool, String> {
+    let spec = work.join(format!("case{index}.toml"));
+    std::fs::write(&spec, &case.text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_deer"))
+        .args(["check", spec.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("DEER_ARTIFACTS", work.join("artifacts"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let what = || format!("{} with {}", case.config.display(), case.mutation);
+    match out.status.code() {
+        Some(0) => {
+            if std::env::var_os("DEER_FUZZ_SHOW_ACCEPTED").is_some() {
+                println!("accepted: {}", what());
+            }
+            Ok(true)
+        }
+        Some(1 | 2) => {
+            // The line the error points at, `case<i>.toml:<line>:`, holds the field.
+            let line_named = stderr
+                .split(&format!("case{index}.toml:"))
+                .nth(1)
+                .and_then(|rest| rest.split(':').next())
+                .and_then(|n| n.parse::<usize>().ok())
+                .and_then(|n| case.text.lines().nth(n.wrapping_sub(1)))
+                .is_some_and(|l| l.trim_start().starts_with(&format!("{} =", case.field)));
+            let named = stderr.contains(&case.field)
+                || case
+                    .also
+                    .as_ref()
+                    .is_some_and(|f| stderr.contains(f.as_str()))
+                || line_named;
+            if stderr.contains("panicked") || !stderr.contains("error: ") {
+                Err(format!("{}: not a clean error:\n{stderr}", what()))
+            } else if !named {
+                Err(format!(
+                    "{}: the error does not name `{}`:\n{stderr}",
+                    what(),
+                    case.field
+                ))
+            } else {
+                Ok(false)
+            }
+        }
+        code => Err(format!(
+            "{}: exit {code:?} (a panic or an abort):\n{stderr}",
+            what()
+        )),
+    }
+}
+
+#[test]
+fn no_mutated_shipped_config_panics_and_every_refusal_names_its_field() {
+    let all = cases();
+    let total = all.len();
+    let cases = sample(all, SAMPLE);
+    assert!(
+        cases.len() >= 500 || total < 500,
+        "only {} cases",
+        cases.len()
+    );
+    let work = tempfile::tempdir().unwrap();
+    let results = common::on_two_threads(&cases, |i, case| check(case, work.path(), i));
+    let accepted = results.iter().filter(|r| matches!(r, Ok(true))).count();
+    let refused = results.iter().filter(|r| matches!(r, Ok(false))).count();
+    let failures: Vec<&String> = results.iter().filter_map(|r| r.as_ref().err()).collect();
+    println!(
+        "hostile specs: {} checked of {total} generated: {accepted} accepted, {refused} refused \
+         with the field named, {} failures",
+        results.len(),
+        failures.len()
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases failed; the first ones:\n{}",
+        failures.len(),
+        results.len(),
+        failures
+            .iter()
+            .take(8)
+            .map(|s| s.as_str())
+            .collect::<Vec<_>>()
+            .join("\n---\n")
+    );
+}
