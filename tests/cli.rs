@@ -357,6 +357,23 @@ fn collect_mixes_random_and_checkpoint_episodes_reproducibly() {
     assert!(out.status.success(), "{}", stderr(&out));
     let again = deer::Trajectories::load(&dir.path().join("again.safetensors")).unwrap();
     assert!(again == data, "the same spec collected different episodes");
+    // An existing dataset is never overwritten.
+    let out = deer(
+        &[
+            "collect",
+            "data.toml",
+            "--quiet",
+            "--out",
+            "again.safetensors",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("again.safetensors exists; deer collect does not overwrite"),
+        "{}",
+        stderr(&out)
+    );
     // A misspelt policy is a usage error naming the file.
     std::fs::write(
         dir.path().join("bad.toml"),
@@ -422,4 +439,44 @@ fn sweep_runs_every_spec_and_seed_and_report_groups_them() {
     assert_eq!(stdout(&out).lines().count(), 3, "{}", stdout(&out));
     let out = deer(&["report", "runs", "--random-return", "-1"], dir.path());
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}
+
+#[test]
+fn sigterm_stops_a_run_whose_episode_never_ends_after_the_grace_period() {
+    let dir = tempfile::tempdir().unwrap();
+    // One episode of a billion steps: a stop request would wait for its end forever.
+    std::fs::write(
+        dir.path().join("endless.toml"),
+        "[env]\ntype = \"pendulum\"\nmax_episode_steps = 1000000000\n\
+         [train]\ntotal_steps = 1000000000\n[eval]\nevery = 0\n",
+    )
+    .unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_deer"))
+        .args(["run", "endless.toml", "--quiet"])
+        .current_dir(dir.path())
+        .env("DEER_STOP_GRACE_SECONDS", "1")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let started = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            started.elapsed().as_secs() < 30,
+            "the run did not end 30 s after SIGTERM"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut text).unwrap();
+    assert_eq!(status.code(), Some(130), "{text}");
+    assert!(text.contains("did not end within 1 s"), "{text}");
 }

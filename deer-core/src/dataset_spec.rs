@@ -92,8 +92,10 @@ pub enum SourceSpec {
         /// Use the agent's deterministic (mean) action (default true).
         #[serde(default = "default_true")]
         deterministic: bool,
-        /// The expert's run spec.
-        train: Box<RunSpec>,
+        /// The expert's run spec (a `train` subtable; required, an `Option` only so that
+        /// its absence is an error naming it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        train: Option<Box<RunSpec>>,
     },
 }
 
@@ -120,7 +122,10 @@ impl SourceSpec {
             }
             SourceSpec::Expert {
                 train, episodes, ..
-            } => format!("expert {} x{episodes}", train.run_name()),
+            } => format!(
+                "expert {} x{episodes}",
+                train.as_ref().map_or_else(|| "?".into(), |t| t.run_name())
+            ),
         }
     }
 }
@@ -164,9 +169,16 @@ impl DatasetSpec {
                 SourceSpec::Checkpoint { run, .. } => {
                     bounds::existing_path(&format!("{at} run"), run)?
                 }
-                SourceSpec::Expert { train, .. } => {
-                    bounds::in_table(&format!("{at} train:"), train.validate())?
+                SourceSpec::Expert { train: None, .. } => {
+                    return Err(Error::spec(format!(
+                        "{at}: an expert source needs a `train` table, the expert's run spec \
+                         ([{}.train] with its [env] and [agent])",
+                        sources.trim_matches(['[', ']'])
+                    )));
                 }
+                SourceSpec::Expert {
+                    train: Some(train), ..
+                } => bounds::in_table(&format!("{at} train:"), train.validate())?,
             }
         }
         if self.sources.iter().all(|s| s.episodes() == 0) {
@@ -275,6 +287,9 @@ impl SourcePolicy {
                 deterministic,
                 ..
             } => {
+                let train = train
+                    .as_deref()
+                    .ok_or_else(|| Error::spec("an expert source needs a `train` table"))?;
                 let spec = train.to_toml()?;
                 let bar = Progress::new(1, progress);
                 let dir = store.get_or_build("expert", &spec, "expert", &bar, |dir| {

@@ -44,6 +44,9 @@ impl RunDir {
 
     /// An existing run folder (to resume it); an error if `path` is not a folder.
     pub fn open(path: &Path) -> Result<Self> {
+        if path.as_os_str().is_empty() {
+            return Err(Error::spec("the run folder is empty: give a path"));
+        }
         if !path.is_dir() {
             return Err(Error::io(
                 path,

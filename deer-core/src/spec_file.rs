@@ -239,8 +239,21 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
         line = found;
     }
     // The table the line is in: the plugin table's, or one of its subtables'.
+    // A missing field has no line: it is missing from the table or from one of its
+    // subtables, which serde does not say.
+    let has_subtables = header.as_deref().is_some_and(|h| {
+        lines
+            .iter()
+            .filter_map(|l| header_name(l))
+            .any(|other| other.starts_with(&format!("{h}.")))
+    });
     let table = if unknown_table {
         String::new()
+    } else if message.starts_with("missing field") && has_subtables {
+        format!(
+            "in [{}] or one of its subtables: ",
+            header.as_deref().unwrap_or_default()
+        )
     } else {
         lines[..=line.min(lines.len().saturating_sub(1))]
             .iter()

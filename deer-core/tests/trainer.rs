@@ -11,10 +11,22 @@ use deer_core::trainer::{TrainOptions, train};
 use deer_core::{BoxSpace, Env, EnvSpec, Error, Result, RunSpec, Step};
 use serde::{Deserialize, Serialize};
 
-/// An env that raises an error at a given step, like a crashing simulator.
+/// An env that fails at a given step, like a crashing simulator: with an error, a NaN
+/// observation and reward (from then on), or a panic.
 #[derive(Debug, Serialize, Deserialize)]
 struct FailingEnvSpec {
     fail_at: u64,
+    #[serde(default)]
+    how: FailureMode,
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum FailureMode {
+    #[default]
+    Error,
+    Nan,
+    Panic,
 }
 
 #[typetag::serde(name = "test_failing")]
@@ -23,6 +35,7 @@ impl EnvSpec for FailingEnvSpec {
         Ok(Box::new(FailingEnv {
             space: BoxSpace::uniform(-1.0, 1.0, 1)?,
             fail_at: self.fail_at,
+            how: self.how,
             t: 0,
         }))
     }
@@ -37,6 +50,7 @@ deer_core::register_plugin!(
 struct FailingEnv {
     space: BoxSpace,
     fail_at: u64,
+    how: FailureMode,
     t: u64,
 }
 
@@ -52,15 +66,21 @@ impl Env for FailingEnv {
     }
     fn step(&mut self, _action: &[f32]) -> Result<Step> {
         self.t += 1;
-        if self.t == self.fail_at {
-            return Err(Error::Env {
-                env: "test_failing".into(),
-                message: "simulator exploded".into(),
-            });
+        let failed = self.t >= self.fail_at;
+        match self.how {
+            FailureMode::Error if self.t == self.fail_at => {
+                return Err(Error::Env {
+                    env: "test_failing".into(),
+                    message: "simulator exploded".into(),
+                });
+            }
+            FailureMode::Panic if failed => panic!("deliberate panic at step {}", self.t),
+            _ => {}
         }
+        let nan = failed && matches!(self.how, FailureMode::Nan);
         Ok(Step {
-            obs: vec![0.0],
-            reward: 1.0,
+            obs: vec![if nan { f64::NAN } else { 0.0 }],
+            reward: if nan { f64::NAN } else { 1.0 },
             terminated: false,
             truncated: self.t.is_multiple_of(10),
         })
@@ -179,6 +199,57 @@ fn a_failure_mid_run_is_recorded_and_keeps_what_was_written() {
         "{metrics}"
     );
     assert!(run_dir.join("spec.toml").is_file());
+}
+
+fn summary_of(run_dir: &std::path::Path) -> Summary {
+    serde_json::from_str(&std::fs::read_to_string(run_dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_panic_mid_run_fails_the_run_with_its_message_in_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "[env]\ntype = \"test_failing\"\nfail_at = 75\nhow = \"panic\"\n\
+                [train]\ntotal_steps = 100\nwarmup_steps = 0\n[eval]\nevery = 0\n";
+    let spec = RunSpec::from_toml_str(text, "panicking.toml").unwrap();
+    let err = train(&spec, &options(dir.path())).unwrap_err().to_string();
+    assert!(err.starts_with("the training loop panicked at "), "{err}");
+    assert!(err.contains("deliberate panic at step 75"), "{err}");
+    let summary = summary_of(&dir.path().join("test_failing__random__const0__s0"));
+    assert_eq!((summary.status, summary.steps), (RunStatus::Failed, 74));
+    assert!(
+        summary
+            .error
+            .unwrap()
+            .contains("deliberate panic at step 75")
+    );
+}
+
+#[test]
+fn non_finite_env_output_fails_the_run_naming_the_env_and_step_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "[env]\ntype = \"test_failing\"\nfail_at = 75\nhow = \"nan\"\n\
+                [train]\ntotal_steps = 100\nwarmup_steps = 0\n[eval]\nevery = 0\n";
+    let spec = RunSpec::from_toml_str(text, "nan.toml").unwrap();
+    let err = train(&spec, &options(dir.path())).unwrap_err().to_string();
+    assert!(
+        err.starts_with("environment `test_failing`: the observation after the step has NaN"),
+        "{err}"
+    );
+    assert!(err.contains("(env step 5 of episode 8)"), "{err}");
+    let summary = summary_of(&dir.path().join("test_failing__random__const0__s0"));
+    assert_eq!((summary.status, summary.steps), (RunStatus::Failed, 74));
+    // Let through, NaN reaches the returns, and the summary still reads back.
+    let allowed = text
+        .replace("fail_at = 75", "fail_at = 5")
+        .replace("[train]\n", "[train]\nallow_non_finite = true\n");
+    let mut spec = RunSpec::from_toml_str(&allowed, "nan.toml").unwrap();
+    spec.seed = 1;
+    let outcome = train(&spec, &options(dir.path())).unwrap();
+    assert_eq!(outcome.summary.status, RunStatus::Completed);
+    let back = summary_of(&outcome.run_dir);
+    assert!(back.final_eval_return.is_some_and(f64::is_nan), "{back:?}");
+    let json = std::fs::read_to_string(outcome.run_dir.join("summary.json")).unwrap();
+    assert!(json.contains("\"final_eval_return\": \"NaN\""), "{json}");
 }
 
 #[test]

@@ -43,10 +43,42 @@ fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     }
+    // A dataset can take hours (an expert is trained first): never overwrite one, and
+    // never let two collections write the same file.
+    let lock_path = out.with_extension("safetensors.lock");
+    let lock = std::fs::File::create(&lock_path).map_err(|e| Error::io(&lock_path, e))?;
+    if lock.try_lock().is_err() {
+        return Err(Error::spec(format!(
+            "{} is being written by another deer collect (it holds {}); wait for it, or \
+             pass another --out",
+            out.display(),
+            lock_path.display()
+        )));
+    }
+    if out.exists() {
+        return Err(Error::spec(format!(
+            "{} exists; deer collect does not overwrite a dataset: remove it, or pass another \
+             --out",
+            out.display()
+        )));
+    }
+    let collected = collect_into(&spec, spec_path, &out, quiet);
+    drop(lock);
+    let _ = std::fs::remove_file(&lock_path);
+    collected
+}
+
+/// Collects `spec` (read from `spec_path`) into `out` and prints what it holds.
+fn collect_into(
+    spec: &crate::DatasetSpec,
+    spec_path: &Path,
+    out: &Path,
+    quiet: bool,
+) -> crate::Result<()> {
     let data = spec
         .collect(&crate::ArtifactStore::from_env(), !quiet)
         .map_err(|e| e.with_origin(&spec_path.display().to_string()))?;
-    data.save(&out)?;
+    data.save(out)?;
     let mut lines = vec![format!(
         "{}: {} episodes, {} steps",
         out.display(),

@@ -64,20 +64,39 @@ pub fn report_run(
     })
 }
 
-/// A flag that the first Ctrl-C sets (the run then stops cleanly at the end of its
-/// episode, saving its checkpoint and summary); a second Ctrl-C exits at once with code 130
-/// (the run can then be resumed from its previous checkpoint).
+/// The environment variable with the seconds a stopping run may take to finish its
+/// episode after the first Ctrl-C or SIGTERM before it exits anyway (default 120).
+const GRACE_VAR: &str = "DEER_STOP_GRACE_SECONDS";
+
+/// A flag that the first Ctrl-C (or SIGTERM, or SIGHUP) sets (the run then stops cleanly at
+/// the end of its episode, saving its checkpoint and summary); a second signal, or the
+/// grace period of `DEER_STOP_GRACE_SECONDS` (default 120) running out first (an episode
+/// that never ends, a Python `step` that blocks), exits at once with code 130 (the run can
+/// then be resumed from its previous checkpoint).
 fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
+    let grace = std::env::var(GRACE_VAR)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .unwrap_or(120);
     let installed = ctrlc::set_handler(move || {
         if flag.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        to_stderr(
+        to_stderr(&format!(
             "\ninterrupt: finishing the current episode to save a checkpoint to resume from \
-             (Ctrl-C again to quit at once, losing the steps since the last checkpoint, if any)",
-        );
+             (a second interrupt, or {grace} s without the episode ending, quits at once, \
+             losing the steps since the last checkpoint, if any)"
+        ));
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_secs(grace));
+            to_stderr(&format!(
+                "interrupt: the episode did not end within {grace} s ({GRACE_VAR}); quitting \
+                 now, the last checkpoint stays resumable"
+            ));
+            std::process::exit(130);
+        });
     });
     if let Err(e) = installed {
         to_stderr(&format!(

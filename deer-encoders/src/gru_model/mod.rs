@@ -14,7 +14,7 @@ pub mod split_batch;
 
 use std::path::Path;
 
-use deer_core::Result;
+use deer_core::{MemoryEstimate, Result};
 use deer_nn::seq2seq::{
     OnlineScratch, Seq2Seq, Seq2SeqBatch, Seq2SeqConfig, Seq2SeqTape, StepMajorBatch,
 };
@@ -45,6 +45,15 @@ impl Seq2SeqModelSpec for GruModelSpec {
         seed: u64,
     ) -> Result<Box<dyn Seq2SeqModel>> {
         self.0.validate()?;
+        // Weights, gradients, Adam's two moments, and the copies that pretraining (the best
+        // epoch's) and the online encoders (the frozen one) keep.
+        let params = Seq2Seq::parameter_count(&self.0, state_dim, action_dim);
+        MemoryEstimate::new()
+            .floats(
+                "the seq2seq's parameters (hidden, embedding)",
+                params.saturating_mul(6),
+            )
+            .check_fits("the gru model", deer_core::memory::available_bytes())?;
         let net = self
             .0
             .init(state_dim, action_dim, &mut ChaCha8Rng::seed_from_u64(seed));

@@ -114,6 +114,27 @@ impl Seq2Seq {
         net
     }
 
+    /// The number of parameters a network of `config`'s sizes has, computed without
+    /// allocating them (saturating: sizes that would overflow are huge anyway).
+    pub fn parameter_count(config: &Seq2SeqConfig, state_dim: usize, action_dim: usize) -> u128 {
+        let shapes = Self {
+            state_dim,
+            action_dim,
+            hidden: config.hidden,
+            embedding: config.embedding,
+            attention: config.attention,
+            activation: config.embedding_activation,
+            params: Vec::new(),
+        };
+        LAYERS
+            .iter()
+            .map(|&l| {
+                let (fan_in, fan_out) = shapes.shape(l);
+                (fan_in as u128 + 1).saturating_mul(fan_out as u128)
+            })
+            .fold(0u128, u128::saturating_add)
+    }
+
     /// A network of `config`'s sizes with every parameter 0.
     pub fn zeros(config: &Seq2SeqConfig, state_dim: usize, action_dim: usize) -> Self {
         let mut net = Self {
