@@ -43,18 +43,6 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
     );
     for path in configs {
         let out = deer(&["check", path.to_str().unwrap()], root);
-        if path.ends_with("pretrain/pendulum.toml") && !root.join("datasets").exists() {
-            // Its dataset is collected first (the config says so): check says it is missing.
-            assert_eq!(out.status.code(), Some(2));
-            assert!(
-                stderr(&out).contains(
-                    "dataset = \"datasets/pendulum-mimic.safetensors\": no such file or folder"
-                ),
-                "{}",
-                stderr(&out)
-            );
-            continue;
-        }
         assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
         assert!(stdout(&out).starts_with("ok: "), "{}", stdout(&out));
     }

@@ -145,6 +145,22 @@ impl DatasetSpec {
         Ok(spec)
     }
 
+    /// What collecting needs that is not there yet: the run folders of `checkpoint`
+    /// sources (trained first with `deer run`).
+    pub fn missing_inputs(&self) -> Vec<String> {
+        self.sources
+            .iter()
+            .filter_map(|source| match source {
+                SourceSpec::Checkpoint { run, .. } if !run.exists() => Some(format!(
+                    "the run folder {} (train it with `deer run`; relative paths are from the \
+                     working folder)",
+                    run.display()
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Checks the sources (and an expert's run spec) without collecting anything; `table`
     /// names where the dataset spec is (`[collect]` inside a pretraining spec, empty for a
     /// file of its own) in errors.
@@ -166,9 +182,7 @@ impl DatasetSpec {
             bounds::count(&format!("{at} episodes"), source.episodes(), 0)?;
             match source {
                 SourceSpec::Random { .. } => {}
-                SourceSpec::Checkpoint { run, .. } => {
-                    bounds::existing_path(&format!("{at} run"), run)?
-                }
+                SourceSpec::Checkpoint { run, .. } => bounds::path(&format!("{at} run"), run)?,
                 SourceSpec::Expert { train: None, .. } => {
                     return Err(Error::spec(format!(
                         "{at}: an expert source needs a `train` table, the expert's run spec \
@@ -220,6 +234,9 @@ impl DatasetSpec {
         let total = self.sources.iter().map(SourceSpec::episodes).sum();
         let mut policies = Vec::with_capacity(self.sources.len());
         for (j, source) in self.sources.iter().enumerate() {
+            if let SourceSpec::Checkpoint { run, .. } = source {
+                bounds::existing_path(&format!("[[sources]] #{} run", j + 1), run)?;
+            }
             let seed = derive_seed(self.seed, &format!("source{j}"));
             policies.push((
                 seed,
@@ -458,10 +475,12 @@ mod tests {
         let missing = DatasetSpec::from_toml_str(
             "[env]\ntype = \"index\"\n[[sources]]\npolicy = \"checkpoint\"\nrun = \"/no/such/run\"\nepisodes = 1\n",
             "d.toml",
-        );
-        let err = missing.unwrap_err().to_string();
+        )
+        .unwrap();
+        assert!(missing.missing_inputs()[0].starts_with("the run folder /no/such/run"));
+        let err = missing.collect(&store, false).unwrap_err().to_string();
         assert!(
-            err.starts_with("d.toml: [[sources]] #1 run = \"/no/such/run\": no such file"),
+            err.starts_with("[[sources]] #1 run = \"/no/such/run\": no such file"),
             "{err}"
         );
     }

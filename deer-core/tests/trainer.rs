@@ -446,6 +446,45 @@ fn resuming_without_a_good_checkpoint_is_a_clear_error() {
 }
 
 #[test]
+fn a_first_checkpoint_killed_before_its_swap_resumes_once_complete() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RunSpec::from_toml_str(INDEX_SPEC, "index.toml").unwrap();
+    let mut chunked = options(dir.path());
+    chunked.stop_after = Some(1);
+    let run = train(&spec, &chunked).unwrap();
+    // As if killed after writing checkpoint.tmp (manifest last) but before renaming it.
+    let (checkpoint, tmp) = (
+        run.run_dir.join("checkpoint"),
+        run.run_dir.join("checkpoint.tmp"),
+    );
+    std::fs::rename(&checkpoint, &tmp).unwrap();
+    let copy = dir.path().join("copy");
+    std::fs::create_dir_all(copy.join("checkpoint.tmp")).unwrap();
+    for file in ["spec.toml", "metrics.csv"] {
+        std::fs::copy(run.run_dir.join(file), copy.join(file)).unwrap();
+    }
+    for entry in std::fs::read_dir(&tmp).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_file() {
+            std::fs::copy(
+                &path,
+                copy.join("checkpoint.tmp").join(path.file_name().unwrap()),
+            )
+            .unwrap();
+        }
+    }
+    let resumed = deer_core::trainer::resume(&run.run_dir, &options(dir.path()), None).unwrap();
+    assert_eq!(resumed.summary.status, RunStatus::Completed);
+    // Killed earlier, before its manifest: incomplete, and the error says so.
+    std::fs::remove_file(copy.join("checkpoint.tmp/SHA256SUMS")).unwrap();
+    let err = deer_core::trainer::resume(&copy, &options(dir.path()), None).unwrap_err();
+    assert!(
+        err.to_string().contains("checkpoint.tmp, is incomplete"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_run_ending_at_an_episode_end_extends_exactly_and_is_locked_while_it_runs() {
     // No delay and 20-step episodes: the 100th step ends an episode; evaluations every 30
     // steps, so the closing one at step 100 is not one a longer run would have.

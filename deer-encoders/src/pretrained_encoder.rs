@@ -33,7 +33,7 @@ impl PretrainedSeq2Seq {
     /// Checks that exactly one source is given, and the source itself.
     fn validate(&self) -> Result<()> {
         match (&self.checkpoint, &self.pretrain) {
-            (Some(dir), None) => deer_core::bounds::existing_path("checkpoint", dir),
+            (Some(dir), None) => deer_core::bounds::path("checkpoint", dir),
             (None, Some(pretrain)) => pretrain.validate_in(Some("encoder.pretrain")),
             _ => Err(Error::spec(
                 "a seq2seq encoder needs either `checkpoint` (a pretraining folder) or \
@@ -46,7 +46,11 @@ impl PretrainedSeq2Seq {
     fn resolve(&self, store: &ArtifactStore) -> Result<PathBuf> {
         self.validate()?;
         match (&self.checkpoint, &self.pretrain) {
-            (Some(dir), _) => Ok(dir.clone()),
+            (Some(dir), _) => {
+                let exists = deer_core::bounds::existing_path("checkpoint", dir);
+                deer_core::bounds::in_table("[encoder]", exists)?;
+                Ok(dir.clone())
+            }
             (None, None) => Err(Error::spec("a seq2seq encoder needs a source")),
             (None, Some(pretrain)) => pretrain.built_artifact(store)?.ok_or_else(|| {
                 Error::spec(format!(
@@ -68,10 +72,15 @@ impl PretrainedSeq2Seq {
     }
 
     fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
-        match &self.pretrain {
-            Some(pretrain) if pretrain.built_artifact(store)?.is_none() => Ok(vec![
+        match (&self.checkpoint, &self.pretrain) {
+            (_, Some(pretrain)) if pretrain.built_artifact(store)?.is_none() => Ok(vec![
                 "the pretrained seq2seq (and its dataset and expert, if missing)".into(),
             ]),
+            (Some(dir), _) if !dir.exists() => Ok(vec![format!(
+                "the pretraining folder {} (`deer pretrain` writes it; relative paths are \
+                 from the working folder)",
+                dir.display()
+            )]),
             _ => Ok(Vec::new()),
         }
     }

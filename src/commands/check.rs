@@ -47,34 +47,48 @@ fn spec_kind(path: &Path) -> crate::Result<SpecKind> {
     })
 }
 
+/// A line for each input a spec needs that another command makes first.
+fn needs_first(missing: Vec<String>) -> impl Iterator<Item = String> {
+    missing
+        .into_iter()
+        .map(|m| format!("  not there yet, made by another command first: {m}"))
+}
+
 fn check(path: &Path) -> crate::Result<()> {
     let origin = path.display().to_string();
     match spec_kind(path)? {
         SpecKind::Dataset => {
             let spec = crate::DatasetSpec::from_file(path)?;
             let sources: Vec<String> = spec.sources.iter().map(|s| s.describe()).collect();
-            return print_lines([
+            let mut lines = vec![
                 format!("ok: {origin}"),
                 format!(
                     "  dataset spec: env {}, {}",
                     spec.env.label(),
                     sources.join(", ")
                 ),
-            ]);
+            ];
+            lines.extend(needs_first(spec.missing_inputs()));
+            return print_lines(lines);
         }
         SpecKind::Pretrain => {
             let spec = crate::encoders::pretrain::PretrainSpec::from_file(path)?;
-            return print_lines([
-                format!("ok: {origin}"),
-                format!(
-                    "  pretraining spec: model `{}` ({}), delays 1..{}, output folder name {}",
-                    spec.model.0.typetag_name(),
-                    spec.model.0.label(),
-                    spec.max_delay,
-                    spec.name()
-                ),
-                format!("resolved spec:\n{}", spec.to_toml()?),
-            ]);
+            let missing = needs_first(spec.missing_inputs());
+            return print_lines(
+                [
+                    format!("ok: {origin}"),
+                    format!(
+                        "  pretraining spec: model `{}` ({}), delays 1..{}, output folder name {}",
+                        spec.model.0.typetag_name(),
+                        spec.model.0.label(),
+                        spec.max_delay,
+                        spec.name()
+                    ),
+                    format!("resolved spec:\n{}", spec.to_toml()?),
+                ]
+                .into_iter()
+                .chain(missing),
+            );
         }
         SpecKind::Run => {}
     }

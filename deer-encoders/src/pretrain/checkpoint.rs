@@ -140,9 +140,14 @@ mod tests {
         std::fs::write(dir.path().join(MODEL_INFO_FILE), &untyped).unwrap();
         let e = ModelInfo::load(dir.path()).err().unwrap().to_string();
         assert!(e.contains("model.toml: corrupt: its SHA-256 is"), "{e}");
-        // A model.toml written before models were plugins (and before manifests) names no
-        // type: a GRU.
+        // Without its manifest, a folder whose weights carry their hash (written by a deer
+        // that hashes) is refused too.
         std::fs::remove_file(dir.path().join(manifest::MANIFEST_FILE)).unwrap();
+        let e = ModelInfo::load(dir.path()).err().unwrap().to_string();
+        assert!(e.ends_with("corrupt: SHA256SUMS is missing"), "{e}");
+        // A model.toml that names no type (written before models were plugins; the whole
+        // old folder is tests/checkpoint_compat.rs's fixture) is a GRU.
+        manifest::write(dir.path()).unwrap();
         let (old, _) = ModelInfo::load(dir.path()).unwrap();
         assert_eq!(old.model.0.typetag_name(), "gru");
         // A folder whose weights never landed is no checkpoint.

@@ -174,6 +174,20 @@ impl PretrainSpec {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// What pretraining needs that is not there yet: the `dataset` file (`deer collect`
+    /// writes it), or what `[collect]` needs.
+    pub fn missing_inputs(&self) -> Vec<String> {
+        match (&self.dataset, &self.collect) {
+            (Some(path), _) if !path.exists() => vec![format!(
+                "the dataset {} (`deer collect` writes it; relative paths are from the \
+                 working folder)",
+                path.display()
+            )],
+            (_, Some(collect)) => collect.missing_inputs(),
+            _ => Vec::new(),
+        }
+    }
+
     /// Checks the settings of a pretraining spec file.
     pub fn validate(&self) -> Result<()> {
         self.validate_in(None)
@@ -192,7 +206,7 @@ impl PretrainSpec {
             )));
         }
         if let Some(path) = &self.dataset {
-            bounds::existing_path(&format!("{top}dataset"), path)?;
+            bounds::path(&format!("{top}dataset"), path)?;
         }
         if let Some(collect) = &self.collect {
             collect.validate(&sub("collect"))?;
@@ -237,7 +251,10 @@ impl PretrainSpec {
     /// missing).
     fn dataset_path(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
         match (&self.dataset, &self.collect) {
-            (Some(path), _) => Ok(path.clone()),
+            (Some(path), _) => {
+                bounds::existing_path("dataset", path)?;
+                Ok(path.clone())
+            }
             (None, Some(collect)) => collect.build_artifact(store, progress),
             (None, None) => Err(Error::spec(
                 "a pretraining spec needs `dataset` or `[collect]`",
@@ -336,16 +353,8 @@ impl PretrainSpec {
 mod tests {
     use super::*;
 
-    /// Parses `text`, whose `d.safetensors` is made an existing (empty) file.
     fn parse(text: &str) -> Result<PretrainSpec> {
-        let dir = tempfile::tempdir().map_err(|e| Error::Other(e.to_string()))?;
-        let dataset = dir.path().join("d.safetensors");
-        std::fs::write(&dataset, b"").map_err(|e| Error::Other(e.to_string()))?;
-        let text = text.replace(
-            "\"d.safetensors\"",
-            &format!("{:?}", dataset.display().to_string()),
-        );
-        PretrainSpec::from_toml_str(&text, "p.toml")
+        PretrainSpec::from_toml_str(text, "p.toml")
     }
 
     #[test]

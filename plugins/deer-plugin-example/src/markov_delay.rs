@@ -27,7 +27,9 @@ pub struct MarkovDelaySpec {
     pub initial: usize,
 }
 
-impl MarkovDelaySpec {
+#[typetag::serde(name = "markov")]
+impl DelaySpec for MarkovDelaySpec {
+    // Called by `deer check` and every run before anything is built.
     fn validate(&self) -> Result<()> {
         let n = self.delays.len();
         if n == 0 {
@@ -54,10 +56,7 @@ impl MarkovDelaySpec {
         }
         Ok(())
     }
-}
 
-#[typetag::serde(name = "markov")]
-impl DelaySpec for MarkovDelaySpec {
     fn build(&self) -> Result<Box<dyn DelayModel>> {
         self.validate()?;
         Ok(Box::new(MarkovDelay {
