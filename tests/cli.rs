@@ -332,30 +332,22 @@ fn collect_mixes_random_and_checkpoint_episodes_reproducibly() {
         (5, 1000, 3)
     );
     assert!(data.metadata["env"].contains("pendulum"));
-    let out = deer(
-        &[
+    let collect_again = || {
+        let args = [
             "collect",
             "data.toml",
             "--quiet",
             "--out",
             "again.safetensors",
-        ],
-        dir.path(),
-    );
+        ];
+        deer(&args, dir.path())
+    };
+    let out = collect_again();
     assert!(out.status.success(), "{}", stderr(&out));
     let again = deer::Trajectories::load(&dir.path().join("again.safetensors")).unwrap();
     assert!(again == data, "the same spec collected different episodes");
     // An existing dataset is never overwritten.
-    let out = deer(
-        &[
-            "collect",
-            "data.toml",
-            "--quiet",
-            "--out",
-            "again.safetensors",
-        ],
-        dir.path(),
-    );
+    let out = collect_again();
     assert_eq!(out.status.code(), Some(2));
     assert!(
         stderr(&out).contains("again.safetensors exists; deer collect does not overwrite"),

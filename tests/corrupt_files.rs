@@ -29,18 +29,6 @@ fn flip(path: &Path, at: usize, bit: u8) {
     std::fs::write(path, bytes).unwrap();
 }
 
-/// A fixed pseudo-random stream (splitmix64).
-fn stream(seed: u64) -> impl FnMut() -> u64 {
-    let mut state = seed;
-    move || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-}
-
 /// The files under `dir`, relative to it.
 fn files(dir: &Path) -> Vec<String> {
     let mut out = Vec::new();
@@ -60,7 +48,7 @@ fn files(dir: &Path) -> Vec<String> {
 /// `flips` bit flips, a cut to half, an emptied file and a deletion of each of `names`
 /// (paths relative to the copied folder).
 fn byte_corruptions(names: &[String], flips: usize, seed: u64) -> Vec<Corruption> {
-    let mut next = stream(seed);
+    let mut next = common::splitmix(seed);
     let mut out = Vec::new();
     for name in names {
         for _ in 0..flips {

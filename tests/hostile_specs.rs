@@ -172,14 +172,7 @@ fn cases() -> Vec<Case> {
 
 /// A fixed pseudo-random sample of `n` of `cases` (splitmix64, seed 13).
 fn sample(mut cases: Vec<Case>, n: usize) -> Vec<Case> {
-    let mut state = 13u64;
-    let mut next = || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    };
+    let mut next = common::splitmix(13);
     for i in (1..cases.len()).rev() {
         cases.swap(i, (next() % (i as u64 + 1)) as usize);
     }

@@ -4,7 +4,7 @@
 //! which no `f64` field can read back, so one NaN return made a run folder unreadable.
 //!
 //! Use with `#[serde(with = "crate::json_float")]` on an `f64`, or the [`option`] and
-//! [`vec`] modules on `Option<f64>` and `Vec<f64>`.
+//! [`vec`](mod@vec) modules on `Option<f64>` and `Vec<f64>`.
 
 use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};

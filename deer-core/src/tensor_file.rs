@@ -55,14 +55,27 @@ impl Column {
 
 /// The metadata key of the arrays' content hash.
 const HASH_KEY: &str = "sha256";
+/// A second key, with the hash's algorithm as its value, that every hashed file also has:
+/// a bit flip in one of the two key names leaves the other to say the file was hashed.
+const HASHED_KEY: &str = "content_hash";
 
-/// The SHA-256 of arrays given as (name, dtype, shape, bytes), in name order, each as its
-/// name, a zero byte, its dtype, its shape's sizes and its bytes: independent of where
-/// safetensors puts them in the file.
-fn content_sha256(mut parts: Vec<(&str, Dtype, &[usize], &[u8])>) -> String {
+/// The SHA-256 of a file's metadata (but the hash itself), in key order, then of its
+/// arrays given as (name, dtype, shape, bytes), in name order, each as its name, a zero
+/// byte, its dtype, its shape's sizes and its bytes: independent of where safetensors puts
+/// them in the file.
+fn content_sha256(
+    metadata: &BTreeMap<String, String>,
+    mut parts: Vec<(&str, Dtype, &[usize], &[u8])>,
+) -> String {
     use sha2::{Digest, Sha256};
     parts.sort_by(|a, b| a.0.cmp(b.0));
     let mut hasher = Sha256::new();
+    for (key, value) in metadata.iter().filter(|(k, _)| k.as_str() != HASH_KEY) {
+        for text in [key, value] {
+            hasher.update((text.len() as u64).to_le_bytes());
+            hasher.update(text.as_bytes());
+        }
+    }
     for (name, dtype, shape, bytes) in parts {
         hasher.update(name.as_bytes());
         hasher.update([0]);
@@ -86,7 +99,9 @@ pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String
             .map_err(|e| Error::Other(format!("{}: column `{}`: {e}", path.display(), c.name)))?;
         views.push((c.name.as_str(), view));
     }
-    let mut metadata: HashMap<String, String> = metadata.clone().into_iter().collect();
+    let mut sorted = metadata.clone();
+    sorted.insert(HASHED_KEY.to_string(), HASH_KEY.to_string());
+    let mut metadata: HashMap<String, String> = sorted.clone().into_iter().collect();
     let parts: Vec<(&str, Dtype, &[usize], &[u8])> = columns
         .iter()
         .map(|c| {
@@ -98,7 +113,7 @@ pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String
             )
         })
         .collect();
-    metadata.insert(HASH_KEY.to_string(), content_sha256(parts));
+    metadata.insert(HASH_KEY.to_string(), content_sha256(&sorted, parts));
     let bytes = safetensors::serialize(views, Some(metadata))
         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     RunDir::write_atomic(path, &bytes)
@@ -147,7 +162,15 @@ impl TensorFile {
             .unwrap_or_default()
             .into_iter()
             .collect();
-        if let Some(expected) = file.metadata.remove(HASH_KEY) {
+        let marked = file.metadata.remove(HASHED_KEY);
+        let hash = file.metadata.remove(HASH_KEY);
+        if marked.is_some() || hash.is_some() {
+            let (Some(HASH_KEY), Some(expected)) = (marked.as_deref(), hash) else {
+                return Err(file.corrupt(&format!(
+                    "its metadata lacks `{HASHED_KEY} = {HASH_KEY}` or `{HASH_KEY}`, which \
+                     every file deer writes has"
+                )));
+            };
             file.hashed = true;
             let tensors =
                 SafeTensors::deserialize(&file.bytes).map_err(|e| file.corrupt(&e.to_string()))?;
@@ -156,7 +179,9 @@ impl TensorFile {
                 .iter()
                 .map(|(name, view)| (*name, view.dtype(), view.shape(), view.data()))
                 .collect();
-            let actual = content_sha256(parts);
+            let mut hashed_metadata = file.metadata.clone();
+            hashed_metadata.insert(HASHED_KEY.to_string(), HASH_KEY.to_string());
+            let actual = content_sha256(&hashed_metadata, parts);
             if actual != expected {
                 return Err(file.corrupt(&format!(
                     "its arrays hash to {actual}, but its metadata says {expected}: the file \
@@ -290,5 +315,63 @@ impl TensorFile {
             .chunks_exact(8)
             .map(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    /// The columns and metadata of a test file.
+    type Contents = (Vec<f32>, Vec<bool>, BTreeMap<String, String>);
+
+    /// The columns and metadata of `path` as read, or the error.
+    fn contents(path: &Path) -> Result<Contents> {
+        let file = TensorFile::read(path, "deer-test-v1", "a test file")?;
+        Ok((
+            file.f32s("x", &[2, 3])?,
+            file.flags("done", &[4])?,
+            file.metadata().clone(),
+        ))
+    }
+
+    #[test]
+    fn every_single_bit_flip_of_a_file_is_refused_or_reads_the_same() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.safetensors");
+        let metadata = BTreeMap::from([
+            ("format".to_string(), "deer-test-v1".to_string()),
+            ("env".to_string(), "type = \"pendulum\"".to_string()),
+        ]);
+        let columns = [
+            Column::f32("x", vec![2, 3], &[0.5, -1.0, 2.0, 3.5, 0.0, 1e-3]),
+            Column::flags("done", vec![4], &[false, true, false, true]),
+        ];
+        write(&path, &columns, &metadata).unwrap();
+        let original = contents(&path).unwrap();
+        assert_eq!(original.2, metadata);
+        assert!(TensorFile::open(&path, "a test file").unwrap().hashed());
+        let bytes = std::fs::read(&path).unwrap();
+        let flipped = dir.path().join("f.safetensors");
+        let mut refused = 0;
+        for at in 0..bytes.len() {
+            for bit in 0..8 {
+                let mut copy = bytes.clone();
+                copy[at] ^= 1 << bit;
+                std::fs::write(&flipped, &copy).unwrap();
+                match contents(&flipped) {
+                    Err(_) => refused += 1,
+                    Ok(read) => assert_eq!(read, original, "byte {at} bit {bit} changed it"),
+                }
+            }
+        }
+        // Only flips that leave the contents equal (JSON whitespace) may be read.
+        assert!(
+            refused > bytes.len() * 8 * 9 / 10,
+            "{refused} of {}",
+            bytes.len() * 8
+        );
     }
 }

@@ -117,15 +117,7 @@ impl Seq2Seq {
     /// The number of parameters a network of `config`'s sizes has, computed without
     /// allocating them (saturating: sizes that would overflow are huge anyway).
     pub fn parameter_count(config: &Seq2SeqConfig, state_dim: usize, action_dim: usize) -> u128 {
-        let shapes = Self {
-            state_dim,
-            action_dim,
-            hidden: config.hidden,
-            embedding: config.embedding,
-            attention: config.attention,
-            activation: config.embedding_activation,
-            params: Vec::new(),
-        };
+        let shapes = Self::without_params(config, state_dim, action_dim);
         LAYERS
             .iter()
             .map(|&l| {
@@ -137,7 +129,14 @@ impl Seq2Seq {
 
     /// A network of `config`'s sizes with every parameter 0.
     pub fn zeros(config: &Seq2SeqConfig, state_dim: usize, action_dim: usize) -> Self {
-        let mut net = Self {
+        let mut net = Self::without_params(config, state_dim, action_dim);
+        net.params = vec![0.0; net.span(Layer::Output).end];
+        net
+    }
+
+    /// The sizes of a network, with no parameters allocated yet.
+    fn without_params(config: &Seq2SeqConfig, state_dim: usize, action_dim: usize) -> Self {
+        Self {
             state_dim,
             action_dim,
             hidden: config.hidden,
@@ -145,9 +144,7 @@ impl Seq2Seq {
             attention: config.attention,
             activation: config.embedding_activation,
             params: Vec::new(),
-        };
-        net.params = vec![0.0; net.span(Layer::Output).end];
-        net
+        }
     }
 
     /// The sizes and choices this network was made with.

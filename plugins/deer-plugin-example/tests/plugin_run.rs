@@ -81,12 +81,12 @@ fn markov_delays_stay_on_the_chain() {
 #[test]
 fn a_bad_transition_matrix_is_a_clear_spec_error() {
     let text = SPEC.replace("[0.8, 0.2, 0.0]", "[0.8, 0.1, 0.0]");
-    let spec = RunSpec::from_toml_str(&text, "plugin.toml").unwrap();
-    let err = spec.build().err().unwrap();
+    // Refused when the spec is read (so by `deer check` too), naming the table.
+    let err = RunSpec::from_toml_str(&text, "plugin.toml").unwrap_err();
     assert!(err.is_usage(), "{err}");
     assert!(
         err.to_string()
-            .contains("row 0 must be probabilities summing to 1"),
+            .contains("[delay] markov: transitions row 0 must be probabilities summing to 1"),
         "{err}"
     );
     let text = SPEC.replace("type = \"markov\"", "type = \"markv\"");
