@@ -216,6 +216,13 @@ impl Sac {
         let obs_dim = ctx.obs_dim;
         let space = &ctx.action_space;
         let action_dim = space.dim();
+        if obs_dim == 0 || action_dim == 0 {
+            return Err(Error::spec(format!(
+                "sac: needs at least one input and one action value, but the encoder gives \
+                 {obs_dim} values and the action space has {action_dim} (an env with an empty \
+                 observation or action space?)"
+            )));
+        }
         if space
             .low()
             .iter()
