@@ -269,7 +269,10 @@ fn every_corrupted_copy_of_a_checkpoint_dataset_or_pretrained_model_is_refused()
     failures.extend(refusals(&data_dir, &work, &data_cases, &pretrain));
 
     // The pretrained model: read when `deer check` builds a `gru_seq2seq` encoder on it.
-    let model_cases = byte_corruptions(&files(&model), 8, 3);
+    // The files the loader reads (the folder's logs and summary are free to change).
+    let model_files = ["SHA256SUMS", "model.safetensors", "model.toml"].map(String::from);
+    assert!(model_files.iter().all(|f| model.join(f).is_file()));
+    let model_cases = byte_corruptions(&model_files, 16, 3);
     let check = |copy: &Path| {
         let spec = copy.with_extension("toml");
         std::fs::write(

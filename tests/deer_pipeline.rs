@@ -74,7 +74,11 @@ fn stages_are_built_once_and_reused_by_other_seeds_and_encoders() {
     // Before any run, check says what a run would build first.
     let out = deer(&["check", "deer.toml"], dir.path());
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stdout(&out).contains("not built yet"), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains("which `deer run` builds first"),
+        "{}",
+        stdout(&out)
+    );
 
     let out = deer(&["run", "deer.toml"], dir.path());
     assert!(out.status.success(), "{}", stderr(&out));

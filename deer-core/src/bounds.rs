@@ -159,6 +159,15 @@ pub fn existing_path(field: &str, value: &std::path::Path) -> Result<()> {
     )))
 }
 
+/// Prefixes the spec error of `result` with `at`, always: for a whole spec nested in
+/// another (an expert's run spec in a dataset source), whose own errors name its tables.
+pub fn within<T>(at: &str, result: Result<T>) -> Result<T> {
+    result.map_err(|e| match e {
+        Error::Spec(msg) => Error::Spec(format!("{at} {msg}")),
+        other => other,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

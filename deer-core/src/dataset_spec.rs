@@ -192,7 +192,7 @@ impl DatasetSpec {
                 }
                 SourceSpec::Expert {
                     train: Some(train), ..
-                } => bounds::in_table(&format!("{at} train:"), train.validate())?,
+                } => bounds::within(&format!("{at} train:"), train.validate())?,
             }
         }
         if self.sources.iter().all(|s| s.episodes() == 0) {

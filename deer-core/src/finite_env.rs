@@ -76,8 +76,16 @@ impl<E: Env> Env for FiniteEnv<E> {
         self.steps += 1;
         let step = self.env.step(action)?;
         self.check_obs(&step.obs, "after the step")?;
-        if !step.reward.is_finite() {
-            return Err(self.refuse(format!("the reward is {:?}", step.reward)));
+        if !(step.reward as f32).is_finite() {
+            return Err(self.refuse(format!(
+                "the reward is {:?}{}",
+                step.reward,
+                if step.reward.is_finite() {
+                    " (beyond f32's range)"
+                } else {
+                    ""
+                }
+            )));
         }
         Ok(step)
     }
@@ -152,6 +160,7 @@ mod tests {
             (1e300, 0.0, "has 1e300 at index 1 (beyond f32's range)"),
             (0.0, f64::NAN, "the reward is NaN"),
             (0.0, f64::NEG_INFINITY, "the reward is -inf"),
+            (0.0, 1e39, "the reward is 1e39 (beyond f32's range)"),
         ] {
             let mut e = env(value, reward);
             e.reset(None).unwrap();

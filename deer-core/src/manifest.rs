@@ -73,6 +73,12 @@ fn files_under(dir: &Path, prefix: &str, out: &mut Vec<String>) -> Result<()> {
 pub fn write(dir: &Path) -> Result<()> {
     let mut files = Vec::new();
     files_under(dir, "", &mut files)?;
+    write_files(dir, &files)
+}
+
+/// Writes `dir/SHA256SUMS` for `files` (paths relative to `dir`) only: the files a loader
+/// reads, leaving others in the folder (logs, summaries) free to change.
+pub fn write_files(dir: &Path, files: &[String]) -> Result<()> {
     let mut text = String::new();
     for file in files {
         let _ = writeln!(text, "{}  {file}", file_sha256(&dir.join(&file))?);

@@ -20,13 +20,13 @@ impl MemoryEstimate {
         Self::default()
     }
 
-    /// Adds `bytes` for `what` (saturating: an estimate never wraps around).
+    /// Adds `bytes` for `what`.
     pub fn bytes(mut self, what: impl Into<String>, bytes: u64) -> Self {
         self.parts.push((what.into(), bytes));
         self
     }
 
-    /// Adds `count` values of `f32` (4 bytes each) for `what`.
+    /// Adds `count` values of `f32` (4 bytes each) for `what`, at most `u64::MAX` bytes.
     pub fn floats(self, what: impl Into<String>, count: u128) -> Self {
         let bytes = count.saturating_mul(4).min(u128::from(u64::MAX)) as u64;
         self.bytes(what, bytes)
@@ -38,7 +38,7 @@ impl MemoryEstimate {
         self
     }
 
-    /// The total, in bytes.
+    /// The total, in bytes (saturating: an estimate never wraps around).
     pub fn total(&self) -> u64 {
         self.parts
             .iter()

@@ -7,16 +7,14 @@
 //! what does not fit beforehand.
 
 use std::any::Any;
-use std::cell::RefCell;
 use std::panic::{self, AssertUnwindSafe};
-use std::sync::Once;
+use std::sync::{Mutex, Once};
 
 use crate::error::{Error, Result};
 
-thread_local! {
-    /// Where the last panic on this thread happened, `file:line:column`.
-    static LAST_LOCATION: RefCell<Option<String>> = const { RefCell::new(None) };
-}
+/// Where the last panic happened, `file:line:column`, on whichever thread (a panic in a
+/// worker thread reaches the boundary on the thread that joined it).
+static LAST_LOCATION: Mutex<Option<String>> = Mutex::new(None);
 
 /// Installs (once per process) a panic hook that remembers each panic's location for
 /// [`catch`], then runs the hook that was there before (which prints the panic).
@@ -28,7 +26,9 @@ fn install_hook() {
             let location = info
                 .location()
                 .map(|l| format!("{}:{}:{}", l.file(), l.line(), l.column()));
-            LAST_LOCATION.with(|last| *last.borrow_mut() = location);
+            if let Ok(mut last) = LAST_LOCATION.lock() {
+                *last = location;
+            }
             previous(info);
         }));
     });
@@ -52,7 +52,9 @@ pub fn catch<T>(what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
     install_hook();
     panic::catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|payload| {
         let location = LAST_LOCATION
-            .with(|last| last.borrow_mut().take())
+            .lock()
+            .ok()
+            .and_then(|mut last| last.take())
             .map_or_else(String::new, |l| format!(" at {l}"));
         Err(Error::Other(format!(
             "{what} panicked{location}: {} (a bug: please report it with the spec)",

@@ -157,7 +157,9 @@ pub struct TrainSettings {
     pub log_every: u64,
     /// Let NaN and infinite observations and rewards from the env through to the encoder
     /// and the agent (default false: the run fails with an error naming the env and the
-    /// step, before such a value is trained on or written).
+    /// step, before such a value is trained on or written). Written into a resolved spec
+    /// only when true, so that the artifact keys of specs from before it stay the same.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub allow_non_finite: bool,
 }
 

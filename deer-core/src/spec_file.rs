@@ -255,7 +255,9 @@ fn describe(text: &str, origin: &str, err: &toml::de::Error) -> String {
             header.as_deref().unwrap_or_default()
         )
     } else {
-        lines[..=line.min(lines.len().saturating_sub(1))]
+        lines
+            .get(..=line)
+            .unwrap_or(&lines)
             .iter()
             .rev()
             .find_map(|l| header_label(l))

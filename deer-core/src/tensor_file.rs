@@ -247,7 +247,10 @@ impl TensorFile {
 
     /// Column `name`, which must be `f32` of `shape`.
     pub fn f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
-        let mut values = vec![0.0; shape.iter().product()];
+        // The column's own size, checked against `shape`, sizes the allocation: a `shape`
+        // made from a corrupt file's metadata never allocates more than the file holds.
+        let len = self.checked(name, Dtype::F32, shape)?.data().len() / 4;
+        let mut values = vec![0.0; len];
         self.f32s_into(name, shape, &mut values)?;
         Ok(values)
     }
@@ -282,7 +285,7 @@ impl TensorFile {
 
     /// Column `name`, which must be `u8` flags of `shape` (each 0 or 1).
     pub fn flags(&self, name: &str, shape: &[usize]) -> Result<Vec<bool>> {
-        let mut values = vec![false; shape.iter().product()];
+        let mut values = vec![false; self.checked(name, Dtype::U8, shape)?.data().len()];
         self.flags_into(name, shape, &mut values)?;
         Ok(values)
     }

@@ -61,6 +61,9 @@ fn wrong_fields_name_the_field_and_line() {
 fn defaults_fill_everything_but_the_env() {
     let spec = RunSpec::from_toml_str("[env]\ntype = \"index\"\n", "run.toml").unwrap();
     assert_eq!(spec.run_name(), "index__random__const0__s0");
+    // A field added later with its default is not written, so that the resolved spec (and
+    // the artifact key hashed from it) of an older spec stays the same.
+    assert!(!spec.to_toml().unwrap().contains("allow_non_finite"));
     assert_eq!(spec.train.total_steps, 10_000);
     let text = spec.to_toml().unwrap();
     assert!(

@@ -74,7 +74,9 @@ impl PretrainedSeq2Seq {
     fn missing_artifacts(&self, store: &ArtifactStore) -> Result<Vec<String>> {
         match (&self.checkpoint, &self.pretrain) {
             (_, Some(pretrain)) if pretrain.built_artifact(store)?.is_none() => Ok(vec![
-                "the pretrained seq2seq (and its dataset and expert, if missing)".into(),
+                "the pretrained seq2seq (and its dataset and expert, if missing), which \
+                 `deer run` builds first"
+                    .into(),
             ]),
             (Some(dir), _) if !dir.exists() => Ok(vec![format!(
                 "the pretraining folder {} (`deer pretrain` writes it; relative paths are \

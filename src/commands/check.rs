@@ -103,7 +103,7 @@ fn check(path: &Path) -> crate::Result<()> {
             format!("ok: {origin}"),
             format!("  run name: {}", spec.run_name()),
             format!(
-                "  encoder: {} (not built yet; `deer run` first builds: {})",
+                "  encoder: {} (not there yet: {})",
                 spec.encoder.label(),
                 missing.join(", ")
             ),

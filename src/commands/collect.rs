@@ -62,9 +62,9 @@ fn collect(spec_path: &Path, out: Option<PathBuf>, quiet: bool) -> crate::Result
             out.display()
         )));
     }
+    // The lock file stays: removing it would let a waiting process lock a new one.
     let collected = collect_into(&spec, spec_path, &out, quiet);
     drop(lock);
-    let _ = std::fs::remove_file(&lock_path);
     collected
 }
 

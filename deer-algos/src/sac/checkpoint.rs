@@ -41,6 +41,27 @@ const OPTIMIZER_FORMAT: &str = "deer-sac-optimizer-v1";
 
 /// Writes `sac`'s whole state into the folder `dir`.
 pub(super) fn save(sac: &Sac, dir: &Path) -> Result<()> {
+    // A diverged agent's checkpoint could not be loaded (weights and moments must be
+    // finite): fail the run here instead of writing it.
+    let finite = |values: &[f32]| values.iter().all(|v| v.is_finite());
+    let [q1, q2] = &sac.critic_optims;
+    let scalars = [sac.log_alpha, sac.alpha_optim.m, sac.alpha_optim.v];
+    if !(finite(sac.actor.net.params())
+        && finite(sac.critic.q[0].params())
+        && finite(sac.critic.q[1].params())
+        && finite(sac.target.q[0].params())
+        && finite(sac.target.q[1].params())
+        && [&sac.actor_optim, q1, q2]
+            .iter()
+            .all(|adam| finite(&adam.m) && finite(&adam.v))
+        && scalars.iter().all(|v| v.is_finite()))
+    {
+        return Err(Error::Other(
+            "sac: the agent diverged (a weight, an Adam moment or log α is not finite); no \
+             checkpoint is written from it (try smaller learning rates)"
+                .into(),
+        ));
+    }
     let critic = |c: &super::TwinCritic| c.named([c.q[0].params(), c.q[1].params()]);
     write_weights(
         &dir.join("actor.safetensors"),

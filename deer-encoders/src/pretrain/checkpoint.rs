@@ -32,8 +32,8 @@ pub struct ModelInfo {
 }
 
 impl ModelInfo {
-    /// Writes `model` and this description into `dir` (weights last), then the hashes of
-    /// every file in `dir` ([`deer_core::manifest`]), which [`ModelInfo::load`] checks.
+    /// Writes `model` and this description into `dir` (weights last), then their hashes
+    /// ([`deer_core::manifest`]), which [`ModelInfo::load`] checks.
     pub fn save(&self, model: &dyn Seq2SeqModel, dir: &Path) -> Result<()> {
         let text = toml::to_string(self)
             .map_err(|e| Error::Other(format!("cannot write the model's description: {e}")))?;
@@ -42,7 +42,7 @@ impl ModelInfo {
         model.save(&tmp)?;
         RunDir::write_atomic(&dir.join(MODEL_INFO_FILE), text.as_bytes())?;
         std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
-        manifest::write(dir)
+        manifest::write_files(dir, &[MODEL_INFO_FILE.into(), MODEL_FILE.into()])
     }
 
     /// Checks the sizes (a hand-edited `model.toml` must not ask for terabytes).

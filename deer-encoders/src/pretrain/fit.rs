@@ -19,10 +19,14 @@ pub struct EpochResult {
     /// The epoch, from 1.
     pub epoch: usize,
     /// The mean training loss over the epoch's batches.
+    #[serde(with = "deer_core::json_float")]
     pub train_mse: f64,
     /// The validation MSE over all real steps.
+    #[serde(with = "deer_core::json_float")]
     pub val_mse: f64,
-    /// The validation MSE of the pairs of each delay, `[d = 1, d = 2, ...]`.
+    /// The validation MSE of the pairs of each delay, `[d = 1, d = 2, ...]` (NaN, written
+    /// `"NaN"`, for a delay without validation pairs).
+    #[serde(with = "deer_core::json_float::vec")]
     pub val_mse_by_delay: Vec<f64>,
 }
 
