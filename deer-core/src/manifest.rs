@@ -81,7 +81,7 @@ pub fn write(dir: &Path) -> Result<()> {
 pub fn write_files(dir: &Path, files: &[String]) -> Result<()> {
     let mut text = String::new();
     for file in files {
-        let _ = writeln!(text, "{}  {file}", file_sha256(&dir.join(&file))?);
+        let _ = writeln!(text, "{}  {file}", file_sha256(&dir.join(file))?);
     }
     let path = dir.join(MANIFEST_FILE);
     std::fs::write(&path, text).map_err(|e| Error::io(&path, e))
