@@ -1,5 +1,6 @@
 //! `deer bench pretrain`: a seq2seq training step, deer against PyTorch, 1 and 2 threads.
 
+use crate::encoders::OnlinePrecision;
 use crate::encoders::gru_model::bench::{PretrainShapes, encode_micros, train_step_micros};
 use crate::torch_reference::{flags, median_micros};
 use crate::{Error, Result};
@@ -60,10 +61,24 @@ pub fn pretrain(repeats: u64, torch_python: &str) -> Result<()> {
         };
         crate::cli::print_lines([line])?;
     }
-    let (incremental, fresh) = encode_micros(s, repeats.max(50))?;
-    crate::cli::print_lines([format!(
-        "DEER's encoder, one info state at D = {} (1 thread, median): {incremental:.0} µs when \
-         it grew by one action (cached), {fresh:.0} µs for a newly received state",
-        s.max_delay
-    )])
+    let precisions = [(OnlinePrecision::F32, "f32"), (OnlinePrecision::F16, "f16")];
+    let medians = encode_micros(
+        s,
+        repeats.max(200),
+        &precisions.map(|(precision, _)| precision),
+    )?;
+    for ((_, name), (incremental, fresh)) in precisions.iter().zip(medians) {
+        crate::cli::print_lines([format!(
+            "DEER's encoder, one info state at D = {}, online_weights = \"{name}\" (1 thread, \
+             median): {incremental:.1} µs when it grew by one action (cached), {fresh:.1} µs \
+             for a newly received state",
+            s.max_delay
+        )])?;
+    }
+    if !crate::nn::HalfMatrix::has_fast_kernel() {
+        crate::cli::print_lines(
+            ["(no AVX-512 here: \"f16\" runs element by element)".to_string()],
+        )?;
+    }
+    Ok(())
 }

@@ -26,4 +26,4 @@ pub use online_seq2seq::OnlineSeq2SeqSpec;
 pub use pretrained_encoder::{
     GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
 };
-pub use seq2seq_model::{ModelSpec, Seq2SeqModel, Seq2SeqModelSpec};
+pub use seq2seq_model::{ModelSpec, OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec};

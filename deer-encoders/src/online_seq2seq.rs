@@ -24,7 +24,7 @@ use crate::info_state_dataset::InfoStateDataset;
 use crate::pretrain::spec::{default_validation_fraction, validate_fraction};
 use crate::pretrain::{PretrainSettings, fit};
 use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
-use crate::seq2seq_model::{ModelSpec, Seq2SeqModel};
+use crate::seq2seq_model::{ModelSpec, OnlinePrecision, Seq2SeqModel};
 
 /// online-DEER's encoder.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -48,6 +48,10 @@ pub struct OnlineSeq2SeqSpec {
     /// current weights with a fresh Adam).
     #[serde(default)]
     pub train: PretrainSettings,
+    /// The precision of the weights the encoding steps read: `"f32"` (default) or `"f16"`
+    /// (faster with AVX-512; see [`OnlinePrecision`]). Refits train in `f32`.
+    #[serde(default, skip_serializing_if = "OnlinePrecision::is_f32")]
+    pub online_weights: OnlinePrecision,
 }
 
 fn default_refit_every() -> u64 {
@@ -76,7 +80,8 @@ impl EncoderSpec for OnlineSeq2SeqSpec {
         let (s, a) = (ctx.observation_space.dim(), ctx.action_space.dim());
         let model = self.model.0.build(s, a, ctx.seed)?;
         Ok(Box::new(OnlineSeq2SeqEncoder {
-            frozen: Seq2SeqEncoder::new(model.clone_model(), Output::Representation),
+            frozen: Seq2SeqEncoder::new(model.clone_model(), Output::Representation)
+                .with_online_precision(self.online_weights)?,
             model,
             spec: self.clone(),
             max_delay,
@@ -200,7 +205,7 @@ impl OnlineSeq2SeqEncoder {
             None,
             false,
         )?;
-        self.set_model(best);
+        self.set_model(best)?;
         let best_mse = summary
             .epochs
             .iter()
@@ -215,9 +220,11 @@ impl OnlineSeq2SeqEncoder {
         ])
     }
 
-    fn set_model(&mut self, model: Box<dyn Seq2SeqModel>) {
-        self.frozen = Seq2SeqEncoder::new(model.clone_model(), Output::Representation);
+    fn set_model(&mut self, model: Box<dyn Seq2SeqModel>) -> Result<()> {
+        self.frozen = Seq2SeqEncoder::new(model.clone_model(), Output::Representation)
+            .with_online_precision(self.spec.online_weights)?;
         self.model = model;
+        Ok(())
     }
 }
 
@@ -258,7 +265,7 @@ impl Encoder for OnlineSeq2SeqEncoder {
         self.data = Trajectories::load(&dir.join(DATA_FILE))?;
         let mut model = self.model.clone_model();
         model.load(&dir.join(MODEL_FILE))?;
-        self.set_model(model);
+        self.set_model(model)?;
         self.episode = EpisodeLog::default();
         Ok(())
     }

@@ -13,7 +13,7 @@ use deer_core::{ArtifactStore, Encoder, EncoderContext, EncoderSpec, Error, Info
 use serde::{Deserialize, Serialize};
 
 use crate::pretrain::{ModelInfo, PretrainSpec};
-use crate::seq2seq_model::Seq2SeqModel;
+use crate::seq2seq_model::{OnlinePrecision, Seq2SeqModel};
 
 /// Which pretrained seq2seq an encoder uses: a pretraining folder (`checkpoint`), or a
 /// pretraining spec (`[encoder.pretrain]`) whose checkpoint is a cached artifact, pretrained
@@ -27,6 +27,10 @@ pub struct PretrainedSeq2Seq {
     /// A pretraining spec, instead of `checkpoint`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pretrain: Option<PretrainSpec>,
+    /// The precision of the weights the encoding steps read: `"f32"` (default) or `"f16"`
+    /// (faster with AVX-512; see [`OnlinePrecision`]).
+    #[serde(default, skip_serializing_if = "OnlinePrecision::is_f32")]
+    pub online_weights: OnlinePrecision,
 }
 
 impl PretrainedSeq2Seq {
@@ -105,7 +109,8 @@ macro_rules! seq2seq_encoder_plugin {
 
             fn build(&self, ctx: &EncoderContext) -> Result<Box<dyn Encoder>> {
                 let dir = self.0.resolve(&ArtifactStore::from_env())?;
-                Ok(Box::new(Seq2SeqEncoder::load(&dir, ctx, $output)?))
+                let encoder = Seq2SeqEncoder::load(&dir, ctx, $output)?;
+                Ok(Box::new(encoder.with_online_precision(self.0.online_weights)?))
             }
 
             fn prepare(&self, store: &ArtifactStore, progress: bool) -> Result<()> {
@@ -196,6 +201,24 @@ impl Seq2SeqEncoder {
             output,
             cache: None,
         }
+    }
+
+    /// The encoder with its model's online steps at `precision`.
+    ///
+    /// # Errors
+    /// If the model has no such path, or its weights do not fit the precision.
+    pub fn with_online_precision(mut self, precision: OnlinePrecision) -> Result<Self> {
+        self.model
+            .set_online_precision(precision)
+            .map_err(|e| Error::spec(format!("[encoder] online_weights: {e}")))?;
+        if precision == OnlinePrecision::F16 && !deer_nn::HalfMatrix::has_fast_kernel() {
+            log::warn!(
+                "online_weights = \"f16\": this processor has no AVX-512, so the \
+                 half-precision product runs element by element, slower than \"f32\""
+            );
+        }
+        self.cache = None;
+        Ok(self)
     }
 
     /// The model.
@@ -357,6 +380,67 @@ mod tests {
             cached.encode(&other).unwrap(),
             encoder(Output::Representation).encode(&other).unwrap()
         );
+    }
+
+    fn half_encoder(net: Seq2Seq) -> Seq2SeqEncoder {
+        Seq2SeqEncoder::new(Box::new(GruModel::new(net)), Output::Representation)
+            .with_online_precision(OnlinePrecision::F16)
+            .unwrap()
+    }
+
+    #[test]
+    fn half_precision_encodings_stay_near_f32_and_follow_loaded_weights() {
+        let actions = [0.1, -0.2, 0.3, 0.4, -0.5, 0.6, 0.7, -0.8];
+        let mut half = half_encoder(net());
+        let mut full = encoder(Output::Representation);
+        for z in 0..=4 {
+            let i = info([0.5, -1.0, 2.0], &actions[..2 * z], 7);
+            let ours = half.encode(&i).unwrap();
+            let exact = full.encode(&i).unwrap();
+            let worst = ours.iter().zip(&exact).map(|(a, b)| (a - b).abs());
+            assert!(worst.fold(0.0f32, f32::max) < 1e-3, "z = {z}");
+            assert_eq!(
+                ours != exact,
+                z > 0,
+                "z = {z}: the copy runs only on actions"
+            );
+            // Cached and fresh agree at half precision too.
+            assert_eq!(ours, half_encoder(net()).encode(&i).unwrap(), "z = {z}");
+        }
+        // Loading other weights remakes the copy from them.
+        let other = Seq2SeqConfig {
+            hidden: 6,
+            embedding: 4,
+            ..Seq2SeqConfig::default()
+        }
+        .init(3, 2, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("model.safetensors");
+        other.save(&path).unwrap();
+        let mut model = GruModel::new(net());
+        model.set_online_precision(OnlinePrecision::F16).unwrap();
+        model.load(&path).unwrap();
+        let mut loaded = Seq2SeqEncoder::new(Box::new(model), Output::Representation);
+        let i = info([0.5, -1.0, 2.0], &actions, 7);
+        assert_eq!(
+            loaded.encode(&i).unwrap(),
+            half_encoder(other).encode(&i).unwrap()
+        );
+    }
+
+    #[test]
+    fn online_weights_reads_from_toml_and_is_written_only_when_not_f32() {
+        let spec: GruSeq2SeqEncoderSpec =
+            toml::from_str("checkpoint = \"x\"\nonline_weights = \"f16\"").unwrap();
+        assert_eq!(spec.0.online_weights, OnlinePrecision::F16);
+        let plain: GruSeq2SeqEncoderSpec = toml::from_str("checkpoint = \"x\"").unwrap();
+        assert_eq!(plain.0.online_weights, OnlinePrecision::F32);
+        assert!(!toml::to_string(&plain).unwrap().contains("online_weights"));
+        let err =
+            toml::from_str::<GruSeq2SeqEncoderSpec>("checkpoint = \"x\"\nonline_weights = \"f8\"")
+                .unwrap_err()
+                .to_string();
+        assert!(err.contains("f16"), "{err}");
     }
 
     #[test]

@@ -77,12 +77,45 @@ pub trait Seq2SeqModel: Send {
     /// information state with `z ≥ 1` actions.
     fn predict_last(&mut self, states: &[f32]) -> Result<Vec<f32>>;
 
+    /// Runs [`Seq2SeqModel::start`] and [`Seq2SeqModel::push_actions`] at `precision`
+    /// from now on. The default accepts only [`OnlinePrecision::F32`].
+    fn set_online_precision(&mut self, precision: OnlinePrecision) -> Result<()> {
+        match precision {
+            OnlinePrecision::F32 => Ok(()),
+            OnlinePrecision::F16 => Err(Error::spec(
+                "online_weights = \"f16\": this seq2seq model has no half-precision online \
+                 path (the built-in `gru` has one)",
+            )),
+        }
+    }
+
     /// Writes the weights to `path` (a safetensors file).
     fn save(&self, path: &Path) -> Result<()>;
 
     /// Reads what [`Seq2SeqModel::save`] wrote into this model, built from the same spec
     /// and sizes.
     fn load(&mut self, path: &Path) -> Result<()>;
+}
+
+/// The precision of the weights an online encoder's steps read (`online_weights` in an
+/// encoder's table). Training always runs in `f32`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnlinePrecision {
+    /// The trained weights as they are.
+    #[default]
+    F32,
+    /// The GRU's encoder `W_h` rounded to half precision (`deer_nn::HalfMatrix`): with
+    /// AVX-512, each encoder step reads half the bytes and takes ~60% of the time; the
+    /// representation moves by ~1e-4 (measured under 2e-3 against PyTorch's fixtures).
+    F16,
+}
+
+impl OnlinePrecision {
+    /// Whether this is the default, `f32` (so specs without the field keep their keys).
+    pub fn is_f32(&self) -> bool {
+        *self == Self::F32
+    }
 }
 
 /// A model's spec: its sizes and choices, from the `[model]` table (`type` names it).

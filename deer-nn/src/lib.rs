@@ -8,7 +8,8 @@
 //!   own to pin. Use it for a new agent, a new encoder, a baseline, an experiment.
 //! * **The fast path, for the built-in hot loops**: flat `f32` buffers, fused loops, and
 //!   backward passes written by hand over [`matmul`] (the `gemm` crate's AVX-512
-//!   kernels), with no allocation once warm. SAC's update ([`DenseMlp`] + [`Tape`]) and
+//!   kernels), with no allocation once warm; [`HalfMatrix`], an opt-in half-precision
+//!   copy of the weight matrix that bounds the online encoder's latency. SAC's update ([`DenseMlp`] + [`Tape`]) and
 //!   the GRU seq2seq ([`seq2seq`]) run on it: about 2× PyTorch on CPU, where burn's
 //!   per-operation allocation and dispatch around small matrices cost more than the
 //!   arithmetic. Move a network here only when a benchmark shows its hot loop needs it,
@@ -31,6 +32,7 @@ pub mod activation;
 pub mod adam;
 pub mod autodiff;
 pub mod dense_mlp;
+pub mod half_matrix;
 pub mod init;
 pub mod matmul;
 pub mod mlp_config;
@@ -39,4 +41,5 @@ pub mod weights;
 
 pub use adam::{AdamSettings, ScalarAdam, SliceAdam};
 pub use dense_mlp::{DenseMlp, Tape};
+pub use half_matrix::HalfMatrix;
 pub use mlp_config::MlpConfig;

@@ -195,6 +195,7 @@ fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, fe
             &states[delay * h..],
             &representation[b * h..(b + 1) * h],
         );
+        check_half_precision(case, b, net, state, actions, &states);
         let own_predictions = feed[b * steps..b * steps + delay].iter().all(|&f| f == 0.0);
         if delay > 0 && own_predictions {
             let last = (b * steps + delay - 1) * STATE;
@@ -208,6 +209,43 @@ fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, fe
     }
     if case == "scaled" {
         assert!(predicted > 0, "no row was fed only its own predictions");
+    }
+}
+
+/// The online steps on the half-precision copy of `W_h` stay within 2e-3 of the `f32`
+/// states (`full`), and differ from them (the copy is what ran).
+fn check_half_precision(
+    case: &str,
+    row: usize,
+    net: &Seq2Seq,
+    state: &[f32],
+    actions: &[f32],
+    full: &[f32],
+) {
+    let mut scratch = OnlineScratch::default();
+    scratch.use_half_precision(net).unwrap();
+    let mut states = Vec::new();
+    net.start(state, &mut states, &mut scratch);
+    net.push_actions(actions, &mut states, &mut scratch);
+    let worst = states
+        .iter()
+        .zip(full)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        worst <= 2e-3,
+        "{case}: row {row}'s half-precision states are {worst} from f32's"
+    );
+    if actions.is_empty() {
+        assert_eq!(
+            states, full,
+            "{case}: row {row}: no action, no hidden product"
+        );
+    } else {
+        assert!(
+            worst > 0.0,
+            "{case}: row {row}: the half-precision copy did not run"
+        );
     }
 }
 

@@ -13,6 +13,7 @@ use deer_nn::{AdamSettings, SliceAdam};
 use super::GruModel;
 use super::split_batch::{SplitBatch, StepBuffers, train_step};
 use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
+use crate::seq2seq_model::OnlinePrecision;
 
 /// The shapes of a benchmark: HalfCheetah's (17-d states, 6-d actions), the paper's
 /// recommended `K1 = 256`, `K2 = 64`, delays up to 8, batches of 256.
@@ -128,15 +129,30 @@ pub fn train_step_micros(shapes: PretrainShapes, threads: usize, repeats: usize)
     })
 }
 
+/// Timed encodes per precision before the next precision's turn: the precisions take
+/// turns in blocks, so a slow spell of the (shared) machine falls on all of them.
+const ENCODE_BLOCK: usize = 25;
+
 /// Median microseconds of one `encode` by DEER's online encoder at delay `shapes.max_delay`
-/// on a one-thread pool: `(incremental, fresh)`, where incremental is the info state of the
-/// previous call plus one action (one GRU step from the cached states) and fresh is a newly
-/// received state with all `D` actions (`D + 1` GRU steps).
-pub fn encode_micros(shapes: PretrainShapes, repeats: usize) -> Result<(f64, f64)> {
+/// on a one-thread pool, for each of `precisions`: `(incremental, fresh)`, where
+/// incremental is the info state of the previous call plus one action (one GRU step from
+/// the cached states) and fresh is a newly received state with all `D` actions (`D + 1`
+/// GRU steps). Each precision is timed `repeats` times, in alternating blocks.
+pub fn encode_micros(
+    shapes: PretrainShapes,
+    repeats: usize,
+    precisions: &[OnlinePrecision],
+) -> Result<Vec<(f64, f64)>> {
     pool(1)?.install(|| {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let model = GruModel::new(network(shapes, &mut rng));
-        let mut encoder = Seq2SeqEncoder::new(Box::new(model), Output::Representation);
+        let net = network(shapes, &mut rng);
+        let mut encoders = precisions
+            .iter()
+            .map(|&p| {
+                Seq2SeqEncoder::new(Box::new(GruModel::new(net.clone())), Output::Representation)
+                    .with_online_precision(p)
+            })
+            .collect::<Result<Vec<_>>>()?;
         let (d, a) = (shapes.max_delay, shapes.action);
         let mut uniform =
             |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
@@ -154,25 +170,36 @@ pub fn encode_micros(shapes: PretrainShapes, repeats: usize) -> Result<(f64, f64
                 .copied()
                 .ok_or_else(|| Error::spec("encode bench: repeats must be at least 1"))
         };
-        let (mut incremental, mut fresh) = (Vec::new(), Vec::new());
-        for r in 0..repeats.max(1) + 3 {
-            let (state, actions) = (uniform(shapes.state), uniform(d * a));
-            let t = (r * 100) as u64;
-            // Warm the cache at delay D - 1, then time the step that adds the D-th action.
-            encoder.encode(&info(t, actions[..(d - 1) * a].to_vec(), state.clone()))?;
-            let grown = info(t, actions.clone(), state);
-            let start = Instant::now();
-            encoder.encode(&grown)?;
-            let one = start.elapsed().as_secs_f64() * 1e6;
-            let other = info(t + 1, actions, uniform(shapes.state));
-            let start = Instant::now();
-            encoder.encode(&other)?;
-            let all = start.elapsed().as_secs_f64() * 1e6;
-            if r >= 3 {
-                incremental.push(one);
-                fresh.push(all);
+        let repeats = repeats.max(1);
+        let mut times = vec![(Vec::new(), Vec::new()); encoders.len()];
+        let mut t = 0u64;
+        while times[0].0.len() < repeats {
+            for (encoder, (incremental, fresh)) in encoders.iter_mut().zip(&mut times) {
+                // Three untimed rounds first: the weights into the cache.
+                for r in 0..ENCODE_BLOCK + 3 {
+                    let (state, actions) = (uniform(shapes.state), uniform(d * a));
+                    t += 100;
+                    // Warm the cache at delay D - 1, then time the step that adds the
+                    // D-th action.
+                    encoder.encode(&info(t, actions[..(d - 1) * a].to_vec(), state.clone()))?;
+                    let grown = info(t, actions.clone(), state);
+                    let start = Instant::now();
+                    encoder.encode(&grown)?;
+                    let one = start.elapsed().as_secs_f64() * 1e6;
+                    let other = info(t + 1, actions, uniform(shapes.state));
+                    let start = Instant::now();
+                    encoder.encode(&other)?;
+                    let all = start.elapsed().as_secs_f64() * 1e6;
+                    if r >= 3 && incremental.len() < repeats {
+                        incremental.push(one);
+                        fresh.push(all);
+                    }
+                }
             }
         }
-        Ok((median(incremental)?, median(fresh)?))
+        times
+            .into_iter()
+            .map(|(incremental, fresh)| Ok((median(incremental)?, median(fresh)?)))
+            .collect()
     })
 }

@@ -23,7 +23,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::seq2seq_model::{Seq2SeqModel, Seq2SeqModelSpec, size_error};
+use crate::seq2seq_model::{OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec, size_error};
 use split_batch::{SplitBatch, StepBuffers, train_step};
 
 /// The `[model]` table of the GRU seq2seq: the appendix's sizes and the choices the paper
@@ -83,6 +83,9 @@ pub struct GruModel {
     buffers: StepBuffers,
     tape: Seq2SeqTape,
     scratch: OnlineScratch,
+    /// The online steps' precision; with `F16`, `scratch` holds a copy of the current
+    /// weights (dropped when they change, remade at the next online step).
+    precision: OnlinePrecision,
 }
 
 impl GruModel {
@@ -94,12 +97,22 @@ impl GruModel {
             buffers: StepBuffers::default(),
             tape: Seq2SeqTape::default(),
             scratch: OnlineScratch::default(),
+            precision: OnlinePrecision::F32,
         }
     }
 
     /// The network.
     pub fn net(&self) -> &Seq2Seq {
         &self.net
+    }
+
+    /// Makes the half-precision copy of the weights when `precision` asks for one and it
+    /// is missing (first use, or the weights changed since).
+    fn refresh_online_copy(&mut self) -> Result<()> {
+        if self.precision == OnlinePrecision::F16 && !self.scratch.is_half_precision() {
+            self.scratch.use_half_precision(&self.net)?;
+        }
+        Ok(())
     }
 }
 
@@ -131,6 +144,7 @@ impl Seq2SeqModel for GruModel {
         lr: f64,
         adam: &AdamSettings,
     ) -> Result<f64> {
+        self.scratch.use_full_precision();
         let split = SplitBatch::new(batch, feed);
         Ok(train_step(
             &mut self.net,
@@ -152,6 +166,7 @@ impl Seq2SeqModel for GruModel {
         if state.len() != self.net.state_dim() {
             return Err(size_error("state", self.net.state_dim(), state.len()));
         }
+        self.refresh_online_copy()?;
         self.net.start(state, states, &mut self.scratch);
         Ok(())
     }
@@ -166,6 +181,7 @@ impl Seq2SeqModel for GruModel {
                 "the seq2seq model was given an action before a state".into(),
             ));
         }
+        self.refresh_online_copy()?;
         self.net.push_actions(actions, states, &mut self.scratch);
         Ok(())
     }
@@ -179,11 +195,18 @@ impl Seq2SeqModel for GruModel {
         Ok(self.net.predict_last(states, &mut self.scratch))
     }
 
+    fn set_online_precision(&mut self, precision: OnlinePrecision) -> Result<()> {
+        self.precision = precision;
+        self.scratch.use_full_precision();
+        self.refresh_online_copy()
+    }
+
     fn save(&self, path: &Path) -> Result<()> {
         self.net.save(path)
     }
 
     fn load(&mut self, path: &Path) -> Result<()> {
+        self.scratch.use_full_precision();
         self.net.load(path)
     }
 }

@@ -11,7 +11,25 @@
 //! The projections `gi = W_i x + b_i` and `gh = W_h h + b_h` (`[rows, 3H]`, gates in
 //! PyTorch's order r, z, n) are the caller's products; the cell takes them from there.
 
+use pulp::{Simd, WithSimd};
+
 use crate::activation::{sigmoid, tanh};
+
+/// Runs `f` compiled for the widest SIMD the processor has (pulp's dispatch into a
+/// function with those target features), so a loop over it and its exponentials
+/// vectorise 16 wide with AVX-512, not 4 wide as for baseline x86-64. Each value's
+/// arithmetic is the same.
+fn widest<F: FnOnce()>(f: F) {
+    struct Inlined<F>(F);
+    impl<F: FnOnce()> WithSimd for Inlined<F> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, _: S) {
+            (self.0)();
+        }
+    }
+    pulp::Arch::new().dispatch(Inlined(f));
+}
 
 /// A GRU's gate values per step, for its backward pass (`[steps, B, H]` each).
 #[derive(Clone, Debug, Default)]
@@ -44,27 +62,32 @@ pub(super) fn gru_forward(
     width: usize,
 ) {
     let w = width;
-    for (b, (h, out)) in h.chunks_exact(w).zip(out.chunks_exact_mut(w)).enumerate() {
-        let gi = &gi[b * 3 * w..(b + 1) * 3 * w];
-        let gh = &gh[b * 3 * w..(b + 1) * 3 * w];
-        let (gi_r, gi_z, gi_n) = (&gi[..w], &gi[w..2 * w], &gi[2 * w..]);
-        let (gh_r, gh_z, gh_n) = (&gh[..w], &gh[w..2 * w], &gh[2 * w..]);
-        let at = at + b * w;
-        let r_out = &mut gates.r[at..at + w];
-        let z_out = &mut gates.z[at..at + w];
-        let n_out = &mut gates.n[at..at + w];
-        let ghn_out = &mut gates.ghn[at..at + w];
-        for k in 0..w {
-            let r = sigmoid(gi_r[k] + gh_r[k]);
-            let z = sigmoid(gi_z[k] + gh_z[k]);
-            let n = tanh(gi_n[k] + r * gh_n[k]);
-            out[k] = n + z * (h[k] - n);
-            r_out[k] = r;
-            z_out[k] = z;
-            n_out[k] = n;
-            ghn_out[k] = gh_n[k];
-        }
-    }
+    widest(
+        #[inline(always)]
+        || {
+            for (b, (h, out)) in h.chunks_exact(w).zip(out.chunks_exact_mut(w)).enumerate() {
+                let gi = &gi[b * 3 * w..(b + 1) * 3 * w];
+                let gh = &gh[b * 3 * w..(b + 1) * 3 * w];
+                let (gi_r, gi_z, gi_n) = (&gi[..w], &gi[w..2 * w], &gi[2 * w..]);
+                let (gh_r, gh_z, gh_n) = (&gh[..w], &gh[w..2 * w], &gh[2 * w..]);
+                let at = at + b * w;
+                let r_out = &mut gates.r[at..at + w];
+                let z_out = &mut gates.z[at..at + w];
+                let n_out = &mut gates.n[at..at + w];
+                let ghn_out = &mut gates.ghn[at..at + w];
+                for k in 0..w {
+                    let r = sigmoid(gi_r[k] + gh_r[k]);
+                    let z = sigmoid(gi_z[k] + gh_z[k]);
+                    let n = tanh(gi_n[k] + r * gh_n[k]);
+                    out[k] = n + z * (h[k] - n);
+                    r_out[k] = r;
+                    z_out[k] = z;
+                    n_out[k] = n;
+                    ghn_out[k] = gh_n[k];
+                }
+            }
+        },
+    );
 }
 
 /// One GRU step's backward pass for the rows of `h`: from the gradient `dh_out` in its
@@ -83,30 +106,35 @@ pub(super) fn gru_backward(
     dh_prev: &mut [f32],
 ) {
     let w = width;
-    for (b, h) in h.chunks_exact(w).enumerate() {
-        let (d_gi_r, rest) = d_gi[b * 3 * w..(b + 1) * 3 * w].split_at_mut(w);
-        let (d_gi_z, d_gi_n) = rest.split_at_mut(w);
-        let (d_gh_r, rest) = d_gh[b * 3 * w..(b + 1) * 3 * w].split_at_mut(w);
-        let (d_gh_z, d_gh_n) = rest.split_at_mut(w);
-        let at = at + b * w;
-        let (r, z) = (&gates.r[at..at + w], &gates.z[at..at + w]);
-        let (n, ghn) = (&gates.n[at..at + w], &gates.ghn[at..at + w]);
-        let dh_out = &dh_out[b * w..(b + 1) * w];
-        let dh_prev = &mut dh_prev[b * w..(b + 1) * w];
-        for k in 0..w {
-            let dh = dh_out[k];
-            let dn = dh * (1.0 - z[k]);
-            let dz = dh * (h[k] - n[k]);
-            dh_prev[k] = dh * z[k];
-            let dan = dn * (1.0 - n[k] * n[k]);
-            let daz = dz * z[k] * (1.0 - z[k]);
-            let dar = dan * ghn[k] * r[k] * (1.0 - r[k]);
-            d_gi_r[k] = dar;
-            d_gh_r[k] = dar;
-            d_gi_z[k] = daz;
-            d_gh_z[k] = daz;
-            d_gi_n[k] = dan;
-            d_gh_n[k] = dan * r[k];
-        }
-    }
+    widest(
+        #[inline(always)]
+        || {
+            for (b, h) in h.chunks_exact(w).enumerate() {
+                let (d_gi_r, rest) = d_gi[b * 3 * w..(b + 1) * 3 * w].split_at_mut(w);
+                let (d_gi_z, d_gi_n) = rest.split_at_mut(w);
+                let (d_gh_r, rest) = d_gh[b * 3 * w..(b + 1) * 3 * w].split_at_mut(w);
+                let (d_gh_z, d_gh_n) = rest.split_at_mut(w);
+                let at = at + b * w;
+                let (r, z) = (&gates.r[at..at + w], &gates.z[at..at + w]);
+                let (n, ghn) = (&gates.n[at..at + w], &gates.ghn[at..at + w]);
+                let dh_out = &dh_out[b * w..(b + 1) * w];
+                let dh_prev = &mut dh_prev[b * w..(b + 1) * w];
+                for k in 0..w {
+                    let dh = dh_out[k];
+                    let dn = dh * (1.0 - z[k]);
+                    let dz = dh * (h[k] - n[k]);
+                    dh_prev[k] = dh * z[k];
+                    let dan = dn * (1.0 - n[k] * n[k]);
+                    let daz = dz * z[k] * (1.0 - z[k]);
+                    let dar = dan * ghn[k] * r[k] * (1.0 - r[k]);
+                    d_gi_r[k] = dar;
+                    d_gh_r[k] = dar;
+                    d_gi_z[k] = daz;
+                    d_gh_z[k] = daz;
+                    d_gi_n[k] = dan;
+                    d_gh_n[k] = dan * r[k];
+                }
+            }
+        },
+    );
 }

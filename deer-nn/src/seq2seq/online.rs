@@ -3,11 +3,18 @@
 //! more action costs one GRU step ([`Seq2Seq::push_actions`]). Each step is the training
 //! pass's own ([`Seq2Seq::forward`]'s encoder steps, for one row), and the prediction is
 //! its decoder.
+//!
+//! Opt-in, [`OnlineScratch::use_half_precision`] runs the encoder's hidden product, the
+//! step's one read of a matrix beyond L1, on a half-precision copy ([`HalfMatrix`]).
+
+use deer_core::Result;
 
 use super::StepMajorBatch;
 use super::forward::EncoderScratch;
-use super::gru::Gates;
+use super::gru::{Gates, gru_forward};
+use super::network::Layer;
 use super::{Seq2Seq, Seq2SeqBatch, Seq2SeqTape};
+use crate::HalfMatrix;
 
 /// The buffers of the online steps, reused from one information state to the next.
 #[derive(Clone, Debug, Default)]
@@ -18,9 +25,39 @@ pub struct OnlineScratch {
     zeros: Vec<f32>,
     gates: Gates,
     tape: Seq2SeqTape,
+    /// The encoder's `W_h` in half precision, when the online steps use it.
+    hidden_f16: Option<HalfMatrix>,
 }
 
 impl OnlineScratch {
+    /// From now on, [`Seq2Seq::push_actions`] computes `W_h h` with a half-precision copy
+    /// of `net`'s encoder `W_h`, made now (call again after the weights change): faster
+    /// where [`HalfMatrix::has_fast_kernel`], each hidden product off by at most 2⁻¹² of
+    /// `Σ|h_k w_kj|`.
+    ///
+    /// # Errors
+    /// If a weight is beyond half precision's range.
+    pub fn use_half_precision(&mut self, net: &Seq2Seq) -> Result<()> {
+        let span = net.span(Layer::EncoderHidden);
+        self.hidden_f16 = Some(HalfMatrix::new(
+            "encoder_gru.hidden weight",
+            &net.params()[span.weight..span.bias],
+            span.fan_in,
+            span.fan_out,
+        )?);
+        Ok(())
+    }
+
+    /// Back to the network's own `f32` weights.
+    pub fn use_full_precision(&mut self) {
+        self.hidden_f16 = None;
+    }
+
+    /// Whether the online steps use a half-precision copy.
+    pub fn is_half_precision(&self) -> bool {
+        self.hidden_f16.is_some()
+    }
+
     fn fit(&mut self, net: &Seq2Seq) {
         let (h, e) = (net.hidden, net.embedding);
         self.e.resize(e, 0.0);
@@ -84,17 +121,36 @@ impl Seq2Seq {
         scratch.gi.resize(count * 3 * h, 0.0);
         self.project_actions(actions, count, &mut scratch.e, &mut scratch.gi);
         states.resize(n + count * h, 0.0);
+        let b_hh = self.bias(Layer::EncoderHidden);
         for i in 0..count {
             let (done, rest) = states.split_at_mut(n + i * h);
-            self.encoder_step_projected(
+            let (gi, prev) = (
                 &scratch.gi[i * 3 * h..(i + 1) * 3 * h],
                 &done[n + i * h - h..],
-                1,
-                &mut rest[..h],
-                &mut scratch.gh,
-                &mut scratch.gates,
-                0,
             );
+            match &scratch.hidden_f16 {
+                Some(w_hh) => {
+                    w_hh.row_times(&mut scratch.gh, prev, b_hh);
+                    gru_forward(
+                        gi,
+                        &scratch.gh,
+                        prev,
+                        &mut rest[..h],
+                        &mut scratch.gates,
+                        0,
+                        h,
+                    );
+                }
+                None => self.encoder_step_projected(
+                    gi,
+                    prev,
+                    1,
+                    &mut rest[..h],
+                    &mut scratch.gh,
+                    &mut scratch.gates,
+                    0,
+                ),
+            }
         }
     }
 
