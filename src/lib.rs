@@ -14,7 +14,7 @@ mod env_tools;
 mod logger;
 mod minari_tools;
 mod report;
-mod torch_reference;
+pub mod torch_reference;
 
 pub use deer_algos as algos;
 pub use deer_core::*;

@@ -1,4 +1,5 @@
-//! Running a PyTorch reference script of a benchmark: the script is embedded in the binary
+//! Running a PyTorch reference script of a benchmark (deer's own and plugins' benches,
+//! e.g. the td3 plugin's `td3-bench`): the script is embedded in the binary
 //! and run with a Python that has torch (deer's own venv has none), in a scratch folder.
 
 use std::process::Command;

@@ -24,7 +24,8 @@
 //! * [`adam`]: Adam with PyTorch's defaults and arithmetic ([`SliceAdam`] under
 //!   [`autodiff::Adam`]);
 //! * [`activation`]: `exp`, `sigmoid` and `tanh` in plain arithmetic, which vectorise;
-//! * [`MlpConfig`]: a perceptron's sizes.
+//! * [`MlpConfig`]: a perceptron's sizes;
+//! * [`noise`]: a checkpointable seeded generator and Gaussian noise from it.
 
 pub use burn;
 
@@ -36,6 +37,7 @@ pub mod half_matrix;
 pub mod init;
 pub mod matmul;
 pub mod mlp_config;
+pub mod noise;
 pub mod seq2seq;
 pub mod weights;
 
