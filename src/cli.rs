@@ -39,6 +39,7 @@ enum Command {
     Env(commands::env::EnvArgs),
     Minari(commands::minari::MinariArgs),
     Bench(commands::bench::BenchArgs),
+    Plugin(commands::plugin::PluginArgs),
 }
 
 /// The exit code of a run that `--stop-after` stopped (with a checkpoint to resume from):
@@ -66,6 +67,7 @@ pub fn main() -> ExitCode {
 fn execute(command: Command) -> crate::Result<ExitCode> {
     match command {
         Command::Run(args) => args.execute(),
+        Command::Plugin(args) => args.execute(),
         Command::Sweep(args) => args.execute(),
         Command::Report(args) => args.execute(),
         Command::Resume(args) => args.execute(),

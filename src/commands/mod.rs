@@ -12,6 +12,7 @@ pub mod flags;
 pub mod list;
 pub mod minari;
 pub mod output;
+pub mod plugin;
 pub mod pretrain;
 pub mod report;
 pub mod resume;

@@ -1,0 +1,336 @@
+//! `deer plugin new NAME --agent|--encoder|--delay|--env`: a plugin crate that builds and
+//! passes its tests as generated, against this deer checkout (or `--deer PATH`).
+//!
+//! The crate: `Cargo.toml` (deer and deer-build by path, deer's dev profiles so a shared
+//! target folder reuses deer's builds), `build.rs`, `.cargo/config.toml` with the
+//! checkout's paths, a copy of deer's `Cargo.lock`, a skeleton of the chosen kind with its
+//! registration (`src/lib.rs`), a test that checks the registry and trains a few steps, and
+//! a `deer` binary with the plugin linked in. It is written in a `.partial` folder and
+//! renamed when complete, so a failure leaves nothing half-made.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use super::output::print_lines;
+use crate::registry::{self, PluginKind};
+use crate::{Error, Result};
+
+/// Make plugin crates.
+#[derive(Debug, clap::Args)]
+pub struct PluginArgs {
+    #[command(subcommand)]
+    command: PluginCommand,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum PluginCommand {
+    /// Write a new plugin crate that builds and passes its tests as generated.
+    New(NewArgs),
+}
+
+/// `deer plugin new`'s arguments.
+#[derive(Debug, clap::Args)]
+#[command(group(
+    clap::ArgGroup::new("kind").required(true).args(["agent", "encoder", "delay", "env"])
+))]
+pub struct NewArgs {
+    /// The crate's name and folder, e.g. `my-encoder`; the plugin's `type` is the same in
+    /// snake_case (`my_encoder`).
+    name: String,
+    /// An agent (acts, learns from transitions, checkpoints).
+    #[arg(long)]
+    agent: bool,
+    /// An encoder of information states.
+    #[arg(long)]
+    encoder: bool,
+    /// A delay model.
+    #[arg(long)]
+    delay: bool,
+    /// An environment.
+    #[arg(long)]
+    env: bool,
+    /// The folder to create the crate's folder in.
+    #[arg(long, default_value = ".")]
+    dir: PathBuf,
+    /// The deer checkout to build against (default: the one this `deer` was built from).
+    #[arg(long)]
+    deer: Option<PathBuf>,
+}
+
+impl PluginArgs {
+    /// Runs the subcommand.
+    pub fn execute(self) -> Result<ExitCode> {
+        match self.command {
+            PluginCommand::New(args) => args.execute(),
+        }
+    }
+}
+
+/// The files of a plugin crate, as templates (`{{…}}` placeholders).
+mod template {
+    pub const CARGO_TOML: &str = include_str!("../../templates/plugin/Cargo.toml.in");
+    pub const BUILD_RS: &str = include_str!("../../templates/plugin/build.rs.in");
+    pub const CONFIG_TOML: &str = include_str!("../../templates/plugin/config.toml.in");
+    pub const BIN_RS: &str = include_str!("../../templates/plugin/bin.rs.in");
+    pub const README: &str = include_str!("../../templates/plugin/README.md.in");
+    pub const AGENT: &str = include_str!("../../templates/plugin/agent.rs.in");
+    pub const AGENT_TEST: &str = include_str!("../../templates/plugin/agent_test.rs.in");
+    pub const ENCODER: &str = include_str!("../../templates/plugin/encoder.rs.in");
+    pub const DELAY: &str = include_str!("../../templates/plugin/delay.rs.in");
+    pub const ENV: &str = include_str!("../../templates/plugin/env.rs.in");
+    pub const KIND_TEST: &str = include_str!("../../templates/plugin/kind_test.rs.in");
+}
+
+/// A small SAC, for the tests of plugins that are not agents.
+const SMALL_SAC: &str =
+    "[agent]\ntype = \"sac\"\nhidden = [16, 16]\nbatch_size = 32\nlearning_starts = 64";
+
+impl NewArgs {
+    fn kind(&self) -> PluginKind {
+        match (self.agent, self.encoder, self.delay) {
+            (true, _, _) => PluginKind::Agent,
+            (_, true, _) => PluginKind::Encoder,
+            (_, _, true) => PluginKind::Delay,
+            _ => PluginKind::Env,
+        }
+    }
+
+    /// Writes the crate and says how to use it.
+    pub fn execute(self) -> Result<ExitCode> {
+        let kind = self.kind();
+        let type_name = plugin_name(&self.name)?;
+        if registry::names(kind).contains(&type_name.as_str()) {
+            return Err(Error::spec(format!(
+                "a {kind} plugin named `{type_name}` is already registered (`deer list`): \
+                 pick another name"
+            )));
+        }
+        let deer = deer_checkout(self.deer.as_deref())?;
+        let folder = self.dir.join(&self.name);
+        if folder.exists() {
+            return Err(Error::spec(format!(
+                "{} already exists: nothing was written",
+                folder.display()
+            )));
+        }
+        let files = crate_files(&self.name, &type_name, kind, &deer)?;
+        write_atomically(&folder, &files)?;
+        print_lines([
+            format!(
+                "wrote the {kind} plugin `{type_name}` in {}:",
+                folder.display()
+            ),
+            format!("  cd {} && cargo test", folder.display()),
+            format!("  cargo run --release --bin deer-{} -- list", self.name),
+        ])
+        .map(|()| ExitCode::SUCCESS)
+    }
+}
+
+/// The plugin's `type` for a crate named `name`: `name` in snake_case, which must be a
+/// lowercase identifier (letters, digits, `-` or `_`, starting with a letter).
+fn plugin_name(name: &str) -> Result<String> {
+    let ok = name.len() <= 64
+        && name.starts_with(|c: char| c.is_ascii_lowercase())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_')
+        && !name.ends_with(['-', '_']);
+    if ok {
+        Ok(name.replace('-', "_"))
+    } else {
+        Err(Error::spec(format!(
+            "plugin name {name:?}: use 1 to 64 lowercase letters, digits, `-` or `_`, \
+             starting with a letter (e.g. `my-encoder`)"
+        )))
+    }
+}
+
+/// `my_encoder` → `MyEncoder`.
+fn camel_case(snake: &str) -> String {
+    snake
+        .split('_')
+        .map(|part| {
+            let mut chars = part.chars();
+            chars.next().map_or_else(String::new, |first| {
+                first.to_ascii_uppercase().to_string() + chars.as_str()
+            })
+        })
+        .collect()
+}
+
+/// The deer checkout: `given`, or the one this binary was built from; it must hold deer's
+/// manifest, lock file and set-up scripts.
+fn deer_checkout(given: Option<&Path>) -> Result<PathBuf> {
+    let dir = given.unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")));
+    let dir = dir.canonicalize().map_err(|e| {
+        Error::spec(format!(
+            "the deer checkout {}: {e} (pass --deer PATH)",
+            dir.display()
+        ))
+    })?;
+    for needed in [
+        "Cargo.toml",
+        "Cargo.lock",
+        "scripts/pkg-config-deer",
+        "deer-build",
+    ] {
+        if !dir.join(needed).exists() {
+            return Err(Error::spec(format!(
+                "{} is not a deer checkout (no {needed}); pass --deer PATH",
+                dir.display()
+            )));
+        }
+    }
+    let path = dir.to_str().ok_or_else(|| {
+        Error::spec(format!(
+            "the deer checkout's path {} is not UTF-8, which Cargo.toml cannot hold",
+            dir.display()
+        ))
+    })?;
+    if path.contains(['"', '\\', '\n']) {
+        return Err(Error::spec(format!(
+            "the deer checkout's path {path:?} holds a quote, backslash or newline"
+        )));
+    }
+    Ok(dir)
+}
+
+/// deer's `[profile]` tables, with deer's own crates given its `dev` settings (in the
+/// plugin's workspace they are dependencies, which `package."*"` would optimise fully), so
+/// both workspaces build deer's crates the same way.
+fn profiles(deer: &Path) -> Result<String> {
+    let path = deer.join("Cargo.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let manifest: toml::Table =
+        toml::from_str(&text).map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+    let mut profile = manifest
+        .get("profile")
+        .and_then(toml::Value::as_table)
+        .cloned()
+        .unwrap_or_default();
+    let crates: Vec<String> = manifest
+        .get("workspace")
+        .and_then(|w| w.get("dependencies"))
+        .and_then(toml::Value::as_table)
+        .map(|deps| {
+            deps.keys()
+                .filter(|k| k.starts_with("deer"))
+                .cloned()
+                .collect()
+        })
+        .unwrap_or_default();
+    if let Some(dev) = profile.get_mut("dev").and_then(toml::Value::as_table_mut) {
+        let mut own = toml::Table::new();
+        for key in ["opt-level", "debug"] {
+            if let Some(v) = dev.get(key) {
+                own.insert(key.to_string(), v.clone());
+            }
+        }
+        let packages = dev
+            .entry("package")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let Some(packages) = packages.as_table_mut() {
+            for name in crates {
+                packages.insert(name, toml::Value::Table(own.clone()));
+            }
+        }
+    }
+    let mut root = toml::Table::new();
+    root.insert("profile".into(), toml::Value::Table(profile));
+    toml::to_string(&root).map_err(|e| Error::Other(e.to_string()))
+}
+
+/// Every file of the crate, by path inside it.
+fn crate_files(
+    crate_name: &str,
+    type_name: &str,
+    kind: PluginKind,
+    deer: &Path,
+) -> Result<Vec<(PathBuf, String)>> {
+    let deer_path = deer.to_string_lossy();
+    let camel = camel_case(type_name);
+    let (source, test, kind_word, kind_enum, spec) = match kind {
+        PluginKind::Agent => (template::AGENT, template::AGENT_TEST, "agent", "Agent", ""),
+        PluginKind::Encoder => (
+            template::ENCODER,
+            template::KIND_TEST,
+            "encoder",
+            "Encoder",
+            "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 2\n[encoder]\ntype = \"{{name}}\"\n{{sac}}",
+        ),
+        PluginKind::Delay => (
+            template::DELAY,
+            template::KIND_TEST,
+            "delay",
+            "Delay",
+            "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"{{name}}\"\n[encoder]\ntype = \"augmented\"\n{{sac}}",
+        ),
+        _ => (
+            template::ENV,
+            template::KIND_TEST,
+            "env",
+            "Env",
+            "[env]\ntype = \"{{name}}\"\n[delay]\ntype = \"constant\"\ndelay = 1\n[encoder]\ntype = \"augmented\"\n{{sac}}",
+        ),
+    };
+    let fill = |text: &str| -> String {
+        text.replace("{{spec}}", spec)
+            .replace("{{sac}}", SMALL_SAC)
+            .replace("{{deer}}", &deer_path)
+            .replace("{{crate}}", crate_name)
+            .replace("{{name}}", type_name)
+            .replace("{{Name}}", &camel)
+            .replace("{{kind}}", kind_word)
+            .replace("{{Kind}}", kind_enum)
+    };
+    let lock_path = deer.join("Cargo.lock");
+    let lock = std::fs::read_to_string(&lock_path).map_err(|e| Error::io(&lock_path, e))?;
+    let cargo_toml = fill(template::CARGO_TOML).replace("{{profiles}}", &profiles(deer)?);
+    Ok(vec![
+        ("Cargo.toml".into(), cargo_toml),
+        ("Cargo.lock".into(), lock),
+        ("build.rs".into(), fill(template::BUILD_RS)),
+        (".cargo/config.toml".into(), fill(template::CONFIG_TOML)),
+        (".gitignore".into(), "/target\n".into()),
+        ("README.md".into(), fill(template::README)),
+        ("src/lib.rs".into(), fill(source)),
+        (
+            PathBuf::from(format!("src/bin/deer-{crate_name}.rs")),
+            fill(template::BIN_RS),
+        ),
+        (PathBuf::from(format!("tests/{type_name}.rs")), fill(test)),
+    ])
+}
+
+/// Writes `files` under `folder.partial`, then renames it to `folder`.
+fn write_atomically(folder: &Path, files: &[(PathBuf, String)]) -> Result<()> {
+    let mut partial = folder.as_os_str().to_owned();
+    partial.push(".partial");
+    let partial = PathBuf::from(partial);
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
+    }
+    for (path, text) in files {
+        let path = partial.join(path);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        }
+        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
+    }
+    std::fs::rename(&partial, folder).map_err(|e| Error::io(folder, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_become_snake_case_types_and_bad_ones_are_refused() {
+        assert_eq!(plugin_name("my-encoder").ok(), Some("my_encoder".into()));
+        assert_eq!(camel_case("my_encoder2"), "MyEncoder2");
+        for bad in ["", "My", "1x", "a b", "x-", "é", &"a".repeat(65)] {
+            assert!(plugin_name(bad).is_err(), "{bad:?}");
+        }
+    }
+}
