@@ -27,7 +27,7 @@ const PANEL: usize = 16;
 const GROUP: usize = 4;
 
 /// A `rows × cols` matrix stored as `f16`, in column panels: the matrix's columns in
-/// groups of [`PANEL`] (the last one zero-padded), each panel's rows one after the other.
+/// groups of 16 (the last one zero-padded), each panel's rows one after the other.
 /// A product then reads each panel front to back and keeps its 16 sums in a register,
 /// storing each output once.
 #[derive(Clone, Debug, PartialEq)]
