@@ -48,10 +48,16 @@ fn cargo(dir: &Path, args: &[&str]) -> String {
 #[test]
 fn every_kind_builds_passes_its_tests_and_lists_itself() {
     let dir = tempfile::tempdir().unwrap();
-    for kind in ["agent", "encoder", "delay", "env"] {
-        let name = format!("made-{kind}");
+    // Names that are, or end in, the kind's own word, or name a type the skeletons use: the
+    // generated types must not collide with deer's traits.
+    for (kind, name) in [
+        ("agent", "agent"),
+        ("encoder", "state"),
+        ("delay", "jitter-delay"),
+        ("env", "step"),
+    ] {
         let out = deer()
-            .args(["plugin", "new", &name, &format!("--{kind}"), "--dir"])
+            .args(["plugin", "new", name, &format!("--{kind}"), "--dir"])
             .arg(dir.path())
             .output()
             .unwrap();
@@ -60,7 +66,7 @@ fn every_kind_builds_passes_its_tests_and_lists_itself() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let krate = dir.path().join(&name);
+        let krate = dir.path().join(name);
         for file in [
             "Cargo.toml",
             "Cargo.lock",
@@ -75,7 +81,8 @@ fn every_kind_builds_passes_its_tests_and_lists_itself() {
         let bin = target_dir().join(format!("debug/deer-{name}"));
         let list = Command::new(&bin).arg("list").output().unwrap();
         let listed = String::from_utf8_lossy(&list.stdout);
-        assert!(listed.contains(&format!("made_{kind}")), "{kind}: {listed}");
+        let type_name = name.replace('-', "_");
+        assert!(listed.contains(&type_name), "{kind}: {listed}");
     }
 }
 

@@ -24,7 +24,7 @@ pub fn exp(x: f32) -> f32 {
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
     // 2^k for k ∈ [-126, 127] (a normal exponent): adding 127 + ROUNDER puts the biased
-    // exponent k + 127 (< 2^9) in the low mantissa bits, and shifting them into the
+    // exponent k + 127 (in 1..=254, below 2^8) in the low mantissa bits, and shifting them into the
     // exponent field drops the rest. Float-only arithmetic, unlike `k as i32`, whose
     // saturating conversion does not vectorise.
     let scale = f32::from_bits((k + (127.0 + ROUNDER)).to_bits() << 23);

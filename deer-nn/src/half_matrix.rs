@@ -11,8 +11,8 @@
 //! [`HalfMatrix::has_fast_kernel`] says which.
 //!
 //! Rounding each weight to `f16` (11 significant bits) changes it by at most 2⁻¹²
-//! relative, so a product changes by at most 2⁻¹² · Σ|x_k w_kj| (the accumulation
-//! stays `f32`).
+//! relative, or 2⁻²⁵ absolute below f16's normal range (|w| < 2⁻¹⁴), so a product changes
+//! by at most 2⁻¹² · Σ|x_k w_kj| + 2⁻²⁵ · Σ|x_k| (the accumulation stays `f32`).
 
 use deer_core::{Error, Result};
 use half::f16;

@@ -5,8 +5,8 @@
 //! target folder reuses deer's builds), `build.rs`, `.cargo/config.toml` with the
 //! checkout's paths, a copy of deer's `Cargo.lock`, a skeleton of the chosen kind with its
 //! registration (`src/lib.rs`), a test that checks the registry and trains a few steps, and
-//! a `deer` binary with the plugin linked in. It is written in a `.partial` folder and
-//! renamed when complete, so a failure leaves nothing half-made.
+//! a `deer` binary with the plugin linked in. It is written in a hidden folder beside the
+//! target and renamed when complete, so a failure leaves nothing half-made.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -127,8 +127,82 @@ impl NewArgs {
     }
 }
 
+/// Names a plugin crate cannot take: Rust's keywords (the crate's name is a path in
+/// `use NAME as _`) and the crates it depends on.
+const RESERVED: &[&str] = &[
+    "abstract",
+    "alloc",
+    "as",
+    "async",
+    "await",
+    "become",
+    "box",
+    "break",
+    "const",
+    "continue",
+    "core",
+    "crate",
+    "deer",
+    "deer_algos",
+    "deer_build",
+    "deer_core",
+    "deer_encoders",
+    "deer_envs",
+    "deer_nn",
+    "do",
+    "dyn",
+    "else",
+    "enum",
+    "extern",
+    "false",
+    "final",
+    "fn",
+    "for",
+    "gen",
+    "if",
+    "impl",
+    "in",
+    "let",
+    "loop",
+    "macro",
+    "match",
+    "mod",
+    "move",
+    "mut",
+    "override",
+    "priv",
+    "proc_macro",
+    "pub",
+    "rand",
+    "ref",
+    "return",
+    "self",
+    "serde",
+    "serde_json",
+    "static",
+    "std",
+    "struct",
+    "super",
+    "tempfile",
+    "test",
+    "trait",
+    "true",
+    "try",
+    "type",
+    "typeof",
+    "typetag",
+    "unsafe",
+    "unsized",
+    "use",
+    "virtual",
+    "where",
+    "while",
+    "yield",
+];
+
 /// The plugin's `type` for a crate named `name`: `name` in snake_case, which must be a
-/// lowercase identifier (letters, digits, `-` or `_`, starting with a letter).
+/// lowercase identifier (letters, digits, `-` or `_`, starting with a letter) that is not
+/// [`RESERVED`].
 fn plugin_name(name: &str) -> Result<String> {
     let ok = name.len() <= 64
         && name.starts_with(|c: char| c.is_ascii_lowercase())
@@ -136,13 +210,33 @@ fn plugin_name(name: &str) -> Result<String> {
             .chars()
             .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_')
         && !name.ends_with(['-', '_']);
+    let snake = name.replace('-', "_");
+    if ok && RESERVED.contains(&snake.as_str()) {
+        return Err(Error::spec(format!(
+            "plugin name {name:?} is a Rust keyword or the name of a crate the plugin depends \
+             on: pick another"
+        )));
+    }
     if ok {
-        Ok(name.replace('-', "_"))
+        Ok(snake)
     } else {
         Err(Error::spec(format!(
             "plugin name {name:?}: use 1 to 64 lowercase letters, digits, `-` or `_`, \
              starting with a letter (e.g. `my-encoder`)"
         )))
+    }
+}
+
+/// The Rust name of the plugin's type: `snake` in CamelCase, with the kind's word after
+/// it unless it already ends so (`my_encoder` → `MyEncoder`, `smooth` → `SmoothEncoder`,
+/// `encoder` → `EncoderEncoder`), so it never takes the name of a trait the skeleton
+/// imports (`Encoder`, `EncoderSpec`, ...).
+fn type_name_for(snake: &str, kind_word: &str) -> String {
+    let camel = camel_case(snake);
+    if camel.len() > kind_word.len() && camel.ends_with(kind_word) {
+        camel
+    } else {
+        camel + kind_word
     }
 }
 
@@ -163,7 +257,9 @@ fn camel_case(snake: &str) -> String {
 /// manifest, lock file and set-up scripts.
 fn deer_checkout(given: Option<&Path>) -> Result<PathBuf> {
     let dir = given.unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")));
-    let dir = dir.canonicalize().map_err(|e| {
+    // Absolute but not resolved: the paths stay the ones deer's own `.cargo/config.toml`
+    // gives its build scripts, so both workspaces' builds agree.
+    let dir = std::path::absolute(dir).map_err(|e| {
         Error::spec(format!(
             "the deer checkout {}: {e} (pass --deer PATH)",
             dir.display()
@@ -188,9 +284,13 @@ fn deer_checkout(given: Option<&Path>) -> Result<PathBuf> {
             dir.display()
         ))
     })?;
-    if path.contains(['"', '\\', '\n']) {
+    if path
+        .chars()
+        .any(|c| c == '"' || c == '\\' || c.is_control())
+    {
         return Err(Error::spec(format!(
-            "the deer checkout's path {path:?} holds a quote, backslash or newline"
+            "the deer checkout's path {path:?} holds a quote, a backslash or a control \
+             character, which the generated TOML files cannot hold as written"
         )));
     }
     Ok(dir)
@@ -220,19 +320,27 @@ fn profiles(deer: &Path) -> Result<String> {
                 .collect()
         })
         .unwrap_or_default();
-    if let Some(dev) = profile.get_mut("dev").and_then(toml::Value::as_table_mut) {
+    // Each profile's own settings for deer's crates: in deer's workspace they are members,
+    // which the profile's `package."*"` does not reach.
+    for (_, table) in profile.iter_mut() {
+        let Some(table) = table.as_table_mut() else {
+            continue;
+        };
         let mut own = toml::Table::new();
         for key in ["opt-level", "debug"] {
-            if let Some(v) = dev.get(key) {
+            if let Some(v) = table.get(key) {
                 own.insert(key.to_string(), v.clone());
             }
         }
-        let packages = dev
+        if own.is_empty() {
+            continue;
+        }
+        let packages = table
             .entry("package")
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         if let Some(packages) = packages.as_table_mut() {
-            for name in crates {
-                packages.insert(name, toml::Value::Table(own.clone()));
+            for name in &crates {
+                packages.insert(name.clone(), toml::Value::Table(own.clone()));
             }
         }
     }
@@ -249,7 +357,6 @@ fn crate_files(
     deer: &Path,
 ) -> Result<Vec<(PathBuf, String)>> {
     let deer_path = deer.to_string_lossy();
-    let camel = camel_case(type_name);
     let (source, test, kind_word, kind_enum, spec) = match kind {
         PluginKind::Agent => (template::AGENT, template::AGENT_TEST, "agent", "Agent", ""),
         PluginKind::Encoder => (
@@ -280,7 +387,7 @@ fn crate_files(
             .replace("{{deer}}", &deer_path)
             .replace("{{crate}}", crate_name)
             .replace("{{name}}", type_name)
-            .replace("{{Name}}", &camel)
+            .replace("{{Name}}", &type_name_for(type_name, kind_enum))
             .replace("{{kind}}", kind_word)
             .replace("{{Kind}}", kind_enum)
     };
@@ -303,22 +410,29 @@ fn crate_files(
     ])
 }
 
-/// Writes `files` under `folder.partial`, then renames it to `folder`.
+/// Writes `files` in a new hidden folder beside `folder` and renames it to `folder` when
+/// all are written; on any failure the hidden folder is removed.
 fn write_atomically(folder: &Path, files: &[(PathBuf, String)]) -> Result<()> {
-    let mut partial = folder.as_os_str().to_owned();
-    partial.push(".partial");
-    let partial = PathBuf::from(partial);
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
-    }
+    let parent = folder
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let partial = tempfile::Builder::new()
+        .prefix(".deer-plugin-new-")
+        .tempdir_in(parent)
+        .map_err(|e| Error::io(parent, e))?;
     for (path, text) in files {
-        let path = partial.join(path);
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        let path = partial.path().join(path);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
         std::fs::write(&path, text).map_err(|e| Error::io(&path, e))?;
     }
-    std::fs::rename(&partial, folder).map_err(|e| Error::io(folder, e))
+    std::fs::rename(partial.path(), folder).map_err(|e| Error::io(folder, e))?;
+    // Renamed away: nothing is left for the guard to remove.
+    let _ = partial.keep();
+    Ok(())
 }
 
 #[cfg(test)]
@@ -329,7 +443,21 @@ mod tests {
     fn names_become_snake_case_types_and_bad_ones_are_refused() {
         assert_eq!(plugin_name("my-encoder").ok(), Some("my_encoder".into()));
         assert_eq!(camel_case("my_encoder2"), "MyEncoder2");
-        for bad in ["", "My", "1x", "a b", "x-", "é", &"a".repeat(65)] {
+        assert_eq!(type_name_for("my_encoder", "Encoder"), "MyEncoder");
+        assert_eq!(type_name_for("encoder", "Encoder"), "EncoderEncoder");
+        assert_eq!(type_name_for("state", "Agent"), "StateAgent");
+        for bad in [
+            "",
+            "My",
+            "1x",
+            "a b",
+            "x-",
+            "é",
+            &"a".repeat(65),
+            "type",
+            "deer-core",
+            "serde",
+        ] {
             assert!(plugin_name(bad).is_err(), "{bad:?}");
         }
     }

@@ -113,6 +113,13 @@ impl AgentSpec for SacSpec {
             0,
             bounds::MAX_CAPACITY,
         )?;
+        if self.learning_starts > self.buffer_size {
+            return Err(Error::spec(format!(
+                "sac: learning_starts = {} exceeds buffer_size = {}: the buffer never holds \
+                 that many transitions, so no update would ever run",
+                self.learning_starts, self.buffer_size
+            )));
+        }
         for (name, v) in [
             ("policy_frequency", self.policy_frequency),
             ("target_network_frequency", self.target_network_frequency),

@@ -129,6 +129,8 @@ impl Seq2SeqModel for GruModel {
         self.net.hidden_size()
     }
 
+    /// A copy of the network with a fresh optimiser, its online steps at `f32` (callers
+    /// that encode set the precision again, as `Seq2SeqEncoder::with_online_precision`).
     fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
         Box::new(Self::new(self.net.clone()))
     }

@@ -32,8 +32,8 @@ pub struct OnlineScratch {
 impl OnlineScratch {
     /// From now on, [`Seq2Seq::push_actions`] computes `W_h h` with a half-precision copy
     /// of `net`'s encoder `W_h`, made now (call again after the weights change): faster
-    /// where [`HalfMatrix::has_fast_kernel`], each hidden product off by at most 2⁻¹² of
-    /// `Σ|h_k w_kj|`.
+    /// where [`HalfMatrix::has_fast_kernel`], each hidden product off by at most
+    /// [`HalfMatrix`]'s bound (about 2⁻¹² of `Σ|h_k w_kj|`).
     ///
     /// # Errors
     /// If a weight is beyond half precision's range.

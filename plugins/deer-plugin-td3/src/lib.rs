@@ -107,6 +107,13 @@ impl AgentSpec for Td3Spec {
             0,
             bounds::MAX_CAPACITY,
         )?;
+        if self.learning_starts > self.buffer_size {
+            return Err(Error::spec(format!(
+                "td3: learning_starts = {} exceeds buffer_size = {}: the buffer never holds \
+                 that many transitions, so no update would ever run",
+                self.learning_starts, self.buffer_size
+            )));
+        }
         bounds::size(
             &field("policy_frequency"),
             self.policy_frequency,
@@ -223,6 +230,17 @@ impl Td3 {
                 "td3: needs a non-empty observation and action space",
             ));
         }
+        let space = &ctx.action_space;
+        if space
+            .low()
+            .iter()
+            .chain(space.high())
+            .any(|b| !b.is_finite())
+        {
+            return Err(Error::spec(
+                "td3: the action space must be bounded (the actor squashes into it)",
+            ));
+        }
         let mut rng = noise::seeded(ctx.seed);
         let device = train_device();
         let mlp = |input, output, rng: &mut SeededRng| {
@@ -238,7 +256,7 @@ impl Td3 {
             q1: mlp(o + a, 1, &mut rng),
             q2: mlp(o + a, 1, &mut rng),
         };
-        let space = &ctx.action_space;
+
         let half = |f: fn(f64, f64) -> f64| -> Vec<f32> {
             space
                 .low()
@@ -437,6 +455,15 @@ impl Agent for Td3 {
         let losses = self.update_on(&batch, &noise, policy_step);
         self.batch = batch;
         let losses = losses?;
+        if !(losses.qf1.is_finite() && losses.qf2.is_finite())
+            || losses.actor.is_some_and(|a| !a.is_finite())
+        {
+            return Err(Error::Other(format!(
+                "td3: the agent diverged (losses qf1 {}, qf2 {}, actor {:?}); try smaller \
+                 learning rates",
+                losses.qf1, losses.qf2, losses.actor
+            )));
+        }
         let mut metrics = vec![
             ("losses/qf1".to_string(), f64::from(losses.qf1)),
             ("losses/qf2".to_string(), f64::from(losses.qf2)),

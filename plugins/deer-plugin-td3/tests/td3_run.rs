@@ -78,6 +78,8 @@ fn bad_td3_fields_are_spec_errors_naming_the_field() {
         ("batch_size", "batch_size = 0"),
         ("policy_noise", "policy_noise = -1.0"),
         ("learning_rate", "learning_rate = 2.0"),
+        // More than the buffer holds: no update would ever run.
+        ("learning_starts", "buffer_size = 10"),
     ] {
         let text = SPEC.replace(
             "learning_starts = 64",
