@@ -284,8 +284,18 @@ mod tests {
 
     #[test]
     fn the_product_matches_the_rounded_weights_at_every_shape() {
-        // Shapes with and without whole 16-column blocks and 4-row groups.
-        for (rows, cols) in [(256, 768), (7, 33), (4, 16), (1, 5), (5, 48), (3, 0)] {
+        // Shapes with and without whole 16-column panels and 4-row groups, a short last
+        // group of panels after a whole one (80 columns), and no rows.
+        for (rows, cols) in [
+            (256, 768),
+            (7, 33),
+            (4, 16),
+            (1, 5),
+            (5, 48),
+            (3, 0),
+            (3, 80),
+            (0, 20),
+        ] {
             let values = sample(rows * cols, 0.06);
             let m = HalfMatrix::new("w", &values, rows, cols).unwrap();
             let x = sample(rows, 1.0);
