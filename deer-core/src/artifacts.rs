@@ -73,6 +73,13 @@ impl ArtifactStore {
             return Ok(dir);
         }
         std::fs::create_dir_all(&self.root).map_err(|e| Error::io(&self.root, e))?;
+        // One builder per artifact: a process that finds the lock held waits for it, then
+        // takes what the other built (sweep cells running in parallel build a stage once).
+        let _lock = self.lock(&key, what, progress)?;
+        if let Some(dir) = self.built(kind, spec) {
+            progress.println(&format!("{what}: reusing {}", dir.display()));
+            return Ok(dir);
+        }
         let partial = self
             .root
             .join(format!("{key}.partial-{}", std::process::id()));
@@ -96,6 +103,30 @@ impl ArtifactStore {
             }
             Err(e) => Err(Error::io(&dir, e)),
         }
+    }
+}
+
+impl ArtifactStore {
+    /// Holds `<key>.lock` (an OS file lock, released when the file is dropped or the
+    /// process ends, however it ends), waiting while another process holds it.
+    fn lock(&self, key: &str, what: &str, progress: &Progress) -> Result<std::fs::File> {
+        let path = self.root.join(format!("{key}.lock"));
+        let file = std::fs::File::options()
+            .create(true)
+            .write(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => return Ok(file),
+            Err(std::fs::TryLockError::WouldBlock) => progress.println(&format!(
+                "{what}: another process is building it ({} is held); waiting",
+                path.display()
+            )),
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&path, e)),
+        }
+        file.lock().map_err(|e| Error::io(&path, e))?;
+        Ok(file)
     }
 }
 
@@ -135,5 +166,34 @@ mod tests {
             ArtifactStore::key("data", "a = 1"),
             ArtifactStore::key("model", "a = 1")
         );
+    }
+
+    #[test]
+    fn builders_in_parallel_build_an_artifact_once_and_all_get_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = ArtifactStore::new(dir.path().join("store"));
+        let builds = std::sync::atomic::AtomicUsize::new(0);
+        let paths: Vec<PathBuf> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..4)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let quiet = Progress::new(1, false);
+                        store
+                            .get_or_build("data", "b = 1", "data", &quiet, |d| {
+                                builds.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                                // Long enough for the others to find the lock held.
+                                std::thread::sleep(std::time::Duration::from_millis(200));
+                                std::fs::write(d.join("out"), "ok").map_err(|e| Error::io(d, e))
+                            })
+                            .unwrap()
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(builds.into_inner(), 1);
+        for path in &paths {
+            assert_eq!(std::fs::read_to_string(path.join("out")).unwrap(), "ok");
+        }
     }
 }

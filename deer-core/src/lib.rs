@@ -33,7 +33,9 @@ pub mod run_spec;
 pub mod space;
 pub mod spec;
 pub mod spec_file;
+pub mod sweep_spec;
 pub mod tensor_file;
+pub mod tensorboard;
 pub mod time_limit;
 pub mod trace;
 pub mod trainer;
@@ -53,6 +55,7 @@ pub use memory::MemoryEstimate;
 pub use run_spec::RunSpec;
 pub use space::BoxSpace;
 pub use spec::{AgentSpec, DelaySpec, EncoderSpec, EnvSpec, GymnasiumEquivalent};
+pub use sweep_spec::SweepSpec;
 pub use time_limit::TimeLimit;
 pub use trajectories::Trajectories;
 

@@ -1,25 +1,39 @@
-//! [`MetricsWriter`]: the run's `metrics.csv`, one `step,metric,value` row per scalar.
+//! [`MetricsWriter`]: the run's `metrics.csv`, one `step,metric,value` row per scalar, and
+//! the same scalars as a TensorBoard event file beside it ([`crate::tensorboard`]).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
+use crate::tensorboard::{EVENTS_FILE, EventWriter};
 
 /// The first line of every metrics file.
 const HEADER: &str = "step,metric,value";
 
 /// Appends scalars to a CSV file in long format (`step,metric,value`), so new metric
-/// names never change the header; pivot on `metric` to plot.
+/// names never change the header; pivot on `metric` to plot. Each scalar also goes to the
+/// TensorBoard event file [`EVENTS_FILE`] in the same folder.
 pub struct MetricsWriter {
     path: PathBuf,
     out: BufWriter<File>,
     /// Bytes written so far (the header included), flushed or not.
     written: u64,
+    events: EventWriter,
+}
+
+/// How long a metrics file and its event file were, as a checkpoint records them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MetricsLen {
+    /// `metrics.csv`'s bytes.
+    pub csv: u64,
+    /// The event file's bytes.
+    pub events: u64,
 }
 
 impl MetricsWriter {
-    /// Creates `path` with its header (the file must not exist yet).
+    /// Creates `path` with its header, and the event file beside it (neither may exist
+    /// yet).
     pub fn create(path: &Path) -> Result<Self> {
         let file = File::options()
             .write(true)
@@ -30,16 +44,19 @@ impl MetricsWriter {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
             written: 0,
+            events: EventWriter::create(&path.with_file_name(EVENTS_FILE))?,
         };
         writer.write_line(format_args!("{HEADER}"))?;
         Ok(writer)
     }
 
-    /// Reopens the `path` of a run being resumed from a checkpoint taken when the file was
-    /// `len` bytes long ([`MetricsWriter::flushed_len`]): what was written after that (rows
+    /// Reopens the `path` of a run being resumed from a checkpoint taken when the files
+    /// were `len` long ([`MetricsWriter::flushed_len`]): what was written after that (rows
     /// of a run that died before its next checkpoint, a torn last line) is cut off, so the
-    /// file reads as if the run had never stopped; new rows are appended.
-    pub fn resume(path: &Path, len: u64) -> Result<Self> {
+    /// files read as if the run had never stopped; new rows are appended.
+    pub fn resume(path: &Path, len: MetricsLen) -> Result<Self> {
+        let events = EventWriter::resume(&path.with_file_name(EVENTS_FILE), len.events)?;
+        let len = len.csv;
         let file = File::options()
             .read(true)
             .write(true)
@@ -63,6 +80,7 @@ impl MetricsWriter {
             path: path.to_path_buf(),
             out,
             written: len,
+            events,
         })
     }
 
@@ -77,19 +95,24 @@ impl MetricsWriter {
 
     /// Records `value` of `metric` at `step`.
     pub fn log(&mut self, step: u64, metric: &str, value: f64) -> Result<()> {
-        self.write_line(format_args!("{step},{metric},{value}"))
+        self.write_line(format_args!("{step},{metric},{value}"))?;
+        self.events.scalar(step, metric, value)
     }
 
-    /// Writes buffered rows to disk and returns the file's length, which a checkpoint
+    /// Writes buffered rows to disk and returns the files' lengths, which a checkpoint
     /// records for [`MetricsWriter::resume`].
-    pub fn flushed_len(&mut self) -> Result<u64> {
+    pub fn flushed_len(&mut self) -> Result<MetricsLen> {
         self.flush()?;
-        Ok(self.written)
+        Ok(MetricsLen {
+            csv: self.written,
+            events: self.events.flushed_len()?,
+        })
     }
 
     /// Writes buffered rows to disk.
     pub fn flush(&mut self) -> Result<()> {
-        self.out.flush().map_err(|e| Error::io(&self.path, e))
+        self.out.flush().map_err(|e| Error::io(&self.path, e))?;
+        self.events.flush()
     }
 }
 
@@ -114,11 +137,12 @@ mod tests {
         std::fs::write(&path, text).unwrap();
         let mut w = MetricsWriter::resume(&path, len).unwrap();
         w.log(3, "y", 0.5).unwrap();
-        assert_eq!(w.flushed_len().unwrap(), len + 8);
+        assert_eq!(w.flushed_len().unwrap().csv, len.csv + 8);
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(text, "step,metric,value\n1,x,1\n2,x,2\n3,y,0.5\n");
         std::fs::write(&path, "something else\n").unwrap();
-        assert!(MetricsWriter::resume(&path, 5).is_err());
+        let short = MetricsLen { csv: 5, ..len };
+        assert!(MetricsWriter::resume(&path, short).is_err());
         std::fs::write(&path, "step,metric,value\n").unwrap();
         let err = MetricsWriter::resume(&path, len).err().unwrap().to_string();
         assert!(err.contains("at least"), "{err}");

@@ -42,6 +42,23 @@ impl RunDir {
         )))
     }
 
+    /// The folder `path` itself, created (with its parents) if missing; an error if it
+    /// exists with anything in it, so that no earlier run is overwritten.
+    pub fn create_exact(path: &Path) -> Result<Self> {
+        std::fs::create_dir_all(path).map_err(|e| Error::io(path, e))?;
+        let mut entries = std::fs::read_dir(path).map_err(|e| Error::io(path, e))?;
+        if entries.next().is_some() {
+            return Err(Error::Other(format!(
+                "the run folder {} already holds files; resume it (deer resume) or move it \
+                 away",
+                path.display()
+            )));
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+        })
+    }
+
     /// An existing run folder (to resume it); an error if `path` is not a folder.
     pub fn open(path: &Path) -> Result<Self> {
         if path.as_os_str().is_empty() {

@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::registry::{self, PluginKind};
 
 /// The kinds of spec file. A file declares its kind with a top-level `kind = "run"`,
-/// `"dataset"` or `"pretrain"`; commands that take several kinds (`deer check`) read it
+/// `"dataset"`, `"pretrain"` or `"sweep"`; commands that take several kinds (`deer check`) read it
 /// from there.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SpecKind {
@@ -21,11 +21,13 @@ pub enum SpecKind {
     Dataset,
     /// A pretraining spec (`deer pretrain`).
     Pretrain,
+    /// A sweep file (`deer sweep`, [`crate::sweep_spec`]).
+    Sweep,
 }
 
 impl SpecKind {
     /// Every kind.
-    pub const ALL: [SpecKind; 3] = [Self::Run, Self::Dataset, Self::Pretrain];
+    pub const ALL: [SpecKind; 4] = [Self::Run, Self::Dataset, Self::Pretrain, Self::Sweep];
 
     /// The name a file declares (`kind = "run"`).
     pub fn as_str(self) -> &'static str {
@@ -33,6 +35,7 @@ impl SpecKind {
             Self::Run => "run",
             Self::Dataset => "dataset",
             Self::Pretrain => "pretrain",
+            Self::Sweep => "sweep",
         }
     }
 }
@@ -349,7 +352,7 @@ fn key_line_in_table(
 }
 
 /// "a table", "an integer", "an env plugin".
-fn with_article(noun: &str) -> String {
+pub(crate) fn with_article(noun: &str) -> String {
     let article = if noun.starts_with(['a', 'e', 'i', 'o', 'u']) {
         "an"
     } else {

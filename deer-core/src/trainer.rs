@@ -32,7 +32,7 @@ use crate::encoder::Encoder;
 use crate::error::{Error, Result};
 use crate::info_state::InfoState;
 use crate::manifest;
-use crate::metrics::MetricsWriter;
+use crate::metrics::{MetricsLen, MetricsWriter};
 use crate::panic_boundary;
 use crate::progress::Progress;
 use crate::rng::derive_seed;
@@ -53,6 +53,9 @@ pub struct TrainOptions {
     /// Stop as on a stop request once this many steps have run in this session (e.g. to
     /// train in chunks on a machine with a time limit).
     pub stop_after: Option<u64>,
+    /// Train into exactly this folder (new, or empty) instead of a new one named after the
+    /// run under `runs_dir`: what a sweep's cells do, so their folders keep their names.
+    pub run_folder: Option<PathBuf>,
 }
 
 impl TrainOptions {
@@ -63,6 +66,7 @@ impl TrainOptions {
             progress: false,
             stop: None,
             stop_after: None,
+            run_folder: None,
         }
     }
 }
@@ -96,6 +100,10 @@ struct TrainerState {
     at_episode_end: bool,
     /// The length of `metrics.csv` then; a resumed run cuts the file back to it.
     metrics_bytes: u64,
+    /// The length of the TensorBoard event file then (0 in checkpoints from before deer
+    /// wrote one: a resumed run then starts a new event file).
+    #[serde(default)]
+    events_bytes: u64,
 }
 
 /// [`Metrics`] in JSON with each value as its shortest round-trip text (`"0.1"`, `"NaN"`,
@@ -150,7 +158,10 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
     if stop_requested(options.stop.as_deref()) {
         return Err(Error::Other("interrupted before the run started".into()));
     }
-    let run_dir = RunDir::create(&options.runs_dir, &spec.run_name())?;
+    let run_dir = match &options.run_folder {
+        Some(folder) => RunDir::create_exact(folder)?,
+        None => RunDir::create(&options.runs_dir, &spec.run_name())?,
+    };
     let _lock = run_dir.lock()?;
     let state = LoopState::new(&run_dir, TrainerState::default(), resolved.clone());
     let setup = RunDir::write_atomic(&run_dir.spec_path(), resolved.as_bytes())
@@ -206,7 +217,13 @@ pub fn resume(
     if total_steps.is_some() {
         RunDir::write_atomic(&run.spec_path(), spec.to_toml()?.as_bytes())?;
     }
-    let metrics = MetricsWriter::resume(&run.metrics_path(), saved.metrics_bytes)?;
+    let metrics = MetricsWriter::resume(
+        &run.metrics_path(),
+        MetricsLen {
+            csv: saved.metrics_bytes,
+            events: saved.events_bytes,
+        },
+    )?;
     let state = LoopState::new(&run, saved, spec.to_toml()?);
     drive(&spec, components, first, state, metrics, options)
 }
@@ -368,6 +385,7 @@ impl Default for TrainerState {
             wall_seconds: 0.0,
             at_episode_end: true,
             metrics_bytes: 0,
+            events_bytes: 0,
         }
     }
 }
@@ -411,11 +429,12 @@ impl LoopState {
     }
 
     /// The counters as a checkpoint records them, with the metrics file's length then.
-    fn snapshot(&self, at_episode_end: bool, metrics_bytes: u64) -> TrainerState {
+    fn snapshot(&self, at_episode_end: bool, len: MetricsLen) -> TrainerState {
         TrainerState {
             wall_seconds: self.wall_seconds(),
             at_episode_end,
-            metrics_bytes,
+            metrics_bytes: len.csv,
+            events_bytes: len.events,
             ..self.counters.clone()
         }
     }
