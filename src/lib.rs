@@ -15,6 +15,7 @@ mod env_tools;
 mod logger;
 mod minari_tools;
 mod report;
+mod sweep;
 pub mod torch_reference;
 
 pub use deer_algos as algos;

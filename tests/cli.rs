@@ -41,11 +41,12 @@ fn check_accepts_the_shipped_configs_and_rejects_bad_ones_with_exit_2() {
         configs.len() > 20 || !cfg!(all(feature = "mujoco", feature = "python")),
         "{configs:?}"
     );
-    for path in configs {
+    // Two at a time: the paper's sweeps build hundreds of cells' components.
+    common::on_two_threads(&configs, |_, path| {
         let out = deer(&["check", path.to_str().unwrap()], root);
         assert!(out.status.success(), "{}: {}", path.display(), stderr(&out));
         assert!(stdout(&out).starts_with("ok: "), "{}", stdout(&out));
-    }
+    });
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[env]\ntype = \"pendulm\"\n").unwrap();

@@ -8,7 +8,8 @@ use crate::spec_file::SpecKind;
 use crate::{Error, RunSpec};
 
 /// Validate a spec: a run spec (parse it and build every component, without running),
-/// a dataset spec or a pretraining spec (parse and check it).
+/// a dataset spec or a pretraining spec (parse and check it), or a sweep file (expand and
+/// check every cell, print their count).
 #[derive(Debug, clap::Args)]
 pub struct CheckArgs {
     /// The run spec (TOML).
@@ -90,35 +91,94 @@ fn check(path: &Path) -> crate::Result<()> {
                 .chain(missing),
             );
         }
+        SpecKind::Sweep => return check_sweep(path),
         SpecKind::Run => {}
     }
     let spec = RunSpec::from_file(path)?;
+    let mut lines = vec![
+        format!("ok: {origin}"),
+        format!("  run name: {}", spec.run_name()),
+    ];
+    lines.extend(built(&spec, &origin)?);
+    lines.push(format!("resolved spec:\n{}", spec.to_toml()?));
+    print_lines(lines)
+}
+
+/// A sweep file: every cell expanded and parsed, and one cell of each group (the cells
+/// that differ only in their seed) built, as a run would build it.
+fn check_sweep(path: &Path) -> crate::Result<()> {
+    let origin = path.display().to_string();
+    let spec = crate::SweepSpec::from_file(path)?;
+    let cells = spec.cells()?;
+    let axes: Vec<String> = spec
+        .axes
+        .iter()
+        .map(|a| format!("{} ({})", a.name, a.options.len()))
+        .collect();
+    let mut lines = vec![
+        format!("ok: {origin}"),
+        format!(
+            "  sweep `{}`: {} cells = {} × {} seed{}{}",
+            spec.name,
+            cells.len(),
+            if axes.is_empty() {
+                "the base".to_string()
+            } else {
+                axes.join(" × ")
+            },
+            spec.seeds.len(),
+            if spec.seeds.len() == 1 { "" } else { "s" },
+            match spec.count() - cells.len() {
+                0 => String::new(),
+                n => format!(", less {n} that [[when]] skips"),
+            }
+        ),
+    ];
+    let mut groups_seen: Vec<String> = Vec::new();
+    for cell in &cells {
+        let group = cell.group();
+        if groups_seen.contains(&group) {
+            continue;
+        }
+        let cell_origin = format!("{origin}, cell {}", cell.name);
+        let run = RunSpec::from_toml_str(&cell.spec, &cell_origin)?;
+        let what = built(&run, &cell_origin)?;
+        lines.push(format!(
+            "  {} (seeds {}): {}",
+            if group.is_empty() { "the base" } else { &group },
+            spec.seeds
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(","),
+            what.iter().map(|l| l.trim()).collect::<Vec<_>>().join("; ")
+        ));
+        groups_seen.push(group);
+    }
+    print_lines(lines)
+}
+
+/// Builds the run's components as a run would (and resets its env once, which runs the
+/// initial fill); a line for each. An encoder whose pipeline stages are not built yet is
+/// not built (that takes minutes): a line says which stages a run would build first.
+fn built(spec: &RunSpec, origin: &str) -> crate::Result<Vec<String>> {
     let missing = spec
         .encoder
         .missing_artifacts(&crate::ArtifactStore::from_env())
-        .map_err(|e| e.with_origin(&origin))?;
+        .map_err(|e| e.with_origin(origin))?;
     if !missing.is_empty() {
-        // Building the encoder needs stages a run builds first (minutes); say so instead.
-        return print_lines([
-            format!("ok: {origin}"),
-            format!("  run name: {}", spec.run_name()),
-            format!(
-                "  encoder: {} (not there yet: {})",
-                spec.encoder.label(),
-                missing.join(", ")
-            ),
-            format!("resolved spec:\n{}", spec.to_toml()?),
-        ]);
+        return Ok(vec![format!(
+            "  encoder: {} (not there yet: {})",
+            spec.encoder.label(),
+            missing.join(", ")
+        )]);
     }
-    let mut parts = spec.build().map_err(|e| e.with_origin(&origin))?;
-    // One reset runs the initial fill, as a run would.
+    let mut parts = spec.build().map_err(|e| e.with_origin(origin))?;
     parts
         .env
         .reset(Some(0))
-        .map_err(|e| e.with_origin(&origin))?;
-    print_lines([
-        format!("ok: {origin}"),
-        format!("  run name: {}", spec.run_name()),
+        .map_err(|e| e.with_origin(origin))?;
+    Ok(vec![
         format!(
             "  env: {} (observation {}, action {})",
             spec.env.label(),
@@ -137,6 +197,5 @@ fn check(path: &Path) -> crate::Result<()> {
             parts.encoder.dim()
         ),
         format!("  agent: {}", spec.agent.label()),
-        format!("resolved spec:\n{}", spec.to_toml()?),
     ])
 }

@@ -1,25 +1,43 @@
-//! `deer report`: the final eval returns of run folders, grouped over seeds.
+//! `deer report`: the final eval returns of run folders, grouped over seeds, as a table,
+//! and the paper's table (Markdown, CSV) and figures (PNG, SVG) written to a folder.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use super::flags::ReferenceReturns;
+use crate::report::Report;
 
 /// Print the final eval returns of run folders grouped over seeds (mean ± std), with
-/// the paper's normalized score (mean ± variance) given the two reference returns.
+/// the paper's normalized score (mean ± variance) given the two reference returns; write
+/// `report.md`, `report.csv`, learning curves and return-vs-value plots (PNG and SVG) into
+/// `--out`, by default into the folder of a sweep given alone.
 #[derive(Debug, clap::Args)]
 pub struct ReportArgs {
-    /// Run folders, or folders of run folders (e.g. `runs`).
+    /// Run folders, folders of run folders (e.g. `runs`), or a sweep's folder.
     #[arg(required = true)]
     paths: Vec<PathBuf>,
+    /// The folder to write the table and figures to (default: a sweep's own folder; none
+    /// for other runs).
+    #[arg(long)]
+    out: Option<PathBuf>,
     #[command(flatten)]
     returns: ReferenceReturns,
 }
 
 impl ReportArgs {
-    /// Prints the report (see [`crate::report::report`]).
+    /// Prints the report, then writes its files.
     pub fn execute(self) -> crate::Result<ExitCode> {
         let normalization = self.returns.normalization()?;
-        crate::report::report(&self.paths, normalization).map(|()| ExitCode::SUCCESS)
+        let report = Report::read(&self.paths, normalization)?;
+        crate::cli::print_lines(report.text_lines())?;
+        let out = self.out.or_else(|| match self.paths.as_slice() {
+            [one] if one.join(crate::sweep::MANIFEST).is_file() => Some(one.clone()),
+            _ => None,
+        });
+        if let Some(out) = out {
+            let written = report.write(&out)?;
+            crate::cli::print_lines(written.iter().map(|p| format!("wrote {}", p.display())))?;
+        }
+        Ok(ExitCode::SUCCESS)
     }
 }

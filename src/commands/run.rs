@@ -7,7 +7,7 @@ use super::flags::{Quiet, RunsDir, Threads};
 use super::output::{print_lines, to_stderr};
 use super::training::{report_run, train_options};
 use crate::run_dir::RunStatus;
-use crate::trainer::{self, RunOutcome};
+use crate::trainer::{self, RunOutcome, TrainOptions};
 use crate::{Error, RunSpec};
 
 /// Train from a run spec; without one, run the embedded default demo.
@@ -25,6 +25,10 @@ pub struct RunArgs {
     stop_after: Option<u64>,
     #[command(flatten)]
     threads: Threads,
+    /// Train into exactly this folder (new, or empty) instead of a new one named after
+    /// the run under --runs-dir: how a sweep runs its cells.
+    #[arg(long, requires = "spec")]
+    run_folder: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -38,8 +42,11 @@ impl RunArgs {
             quiet,
             stop_after,
             threads,
+            run_folder,
         } = self;
-        threads.in_pool(|| run(spec.as_deref(), runs_dir.runs_dir, quiet.quiet, stop_after))
+        let mut options = train_options(runs_dir.runs_dir, quiet.quiet, stop_after);
+        options.run_folder = run_folder;
+        threads.in_pool(|| run(spec.as_deref(), options))
     }
 }
 
@@ -61,23 +68,19 @@ fn load(spec: Option<&Path>) -> crate::Result<RunSpec> {
 }
 
 /// Trains; exits as [`RunArgs::execute`] says.
-fn run(
-    spec_path: Option<&Path>,
-    runs_dir: PathBuf,
-    quiet: bool,
-    stop_after: Option<u64>,
-) -> crate::Result<ExitCode> {
+fn run(spec_path: Option<&Path>, options: TrainOptions) -> crate::Result<ExitCode> {
     let spec = load(spec_path)?;
+    let runs_dir = &options.runs_dir;
     if runs_dir.exists() && !runs_dir.is_dir() {
         return Err(Error::spec(format!(
             "--runs-dir {} exists and is not a folder",
             runs_dir.display()
         )));
     }
+    let quiet = !options.progress;
     if spec_path.is_none() && !quiet {
         to_stderr("deer: no spec given, running the embedded default demo (configs/default.toml)");
     }
-    let options = train_options(runs_dir, quiet, stop_after);
     let outcome = trainer::train(&spec, &options).map_err(|e| e.with_origin(&origin(spec_path)))?;
     let code = report_run(&outcome, spec.train.total_steps, &options)?;
     if spec_path.is_some() || outcome.summary.status == RunStatus::Interrupted {

@@ -1,30 +1,360 @@
-//! `deer report` and `deer sweep`: runs grouped over seeds, with their final eval returns
-//! and the paper's normalized score, `(R - R_random) / (R_expert - R_random)`.
+//! `deer report` and `deer sweep`'s report: runs grouped over seeds, with their final eval
+//! returns and the paper's normalized score, `(R - R_random) / (R_expert - R_random)`, as
+//! a text table, the paper's table layout in Markdown and CSV ([`table`]), and learning
+//! curves and return-vs-value plots in PNG and SVG ([`plot`]).
+//!
+//! A sweep's folder (with its `sweep.json`) lays its table out by axis: the rows are the
+//! options of the row axis (`[report] rows`, default `method`), the columns the
+//! combinations of the other axes' options. Loose run folders have one row per group and
+//! one column.
+
+mod plot;
+mod stats;
+mod table;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crate::run_dir::{RunStatus, Summary};
-use crate::trainer::{self, TrainOptions};
-use crate::{Error, Result, RunSpec};
+use crate::sweep::Manifest;
+use crate::{Error, Result};
 
-/// The two reference returns of the normalized score.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Normalization {
-    /// The random policy's return (score 0).
-    pub random: f64,
-    /// The expert's return (score 1).
-    pub expert: f64,
-}
-
-impl Normalization {
-    fn score(&self, r: f64) -> f64 {
-        (r - self.random) / (self.expert - self.random)
-    }
-}
+pub use stats::Normalization;
 
 /// A run folder and its summary.
 type RunSummary = (PathBuf, Summary);
+
+/// One completed run of a group.
+#[derive(Clone, Debug)]
+struct RunRecord {
+    /// The run's name.
+    name: String,
+    /// Its final eval return.
+    final_return: f64,
+    /// Every evaluation's (step, mean return).
+    evals: Vec<(u64, f64)>,
+}
+
+/// Runs that differ only in their seed.
+#[derive(Clone, Debug)]
+struct Group {
+    /// The run name without its seed (`pendulum__sac__const4`, `dcac__delay-4`).
+    name: String,
+    /// The row (the row axis's label) and column (the other labels) it goes in.
+    row: String,
+    column: String,
+    runs: Vec<RunRecord>,
+}
+
+/// The completed runs under some paths, grouped over seeds, and what was skipped.
+#[derive(Clone, Debug)]
+pub struct Report {
+    groups: Vec<Group>,
+    skipped: Vec<String>,
+    normalization: Option<Normalization>,
+    /// The rows' and columns' order, and each numeric grid axis: (axis, label → value,
+    /// the position of its label among a cell's labels).
+    rows: Vec<String>,
+    columns: Vec<String>,
+    row_axis: String,
+    /// The row axis's position among a sweep cell's labels.
+    row_position: Option<usize>,
+    numeric_axes: Vec<NumericAxis>,
+}
+
+/// A grid axis of numbers: what a return-vs-value plot draws along x.
+#[derive(Clone, Debug)]
+struct NumericAxis {
+    name: String,
+    position: usize,
+    values: BTreeMap<String, f64>,
+}
+
+impl Report {
+    /// Reads the runs under `paths` (each a run folder, a folder of run folders, or a
+    /// sweep's folder); `flags` (the command line's reference returns) take the place of a
+    /// sweep's own. A run whose `summary.json` cannot be read is skipped with a warning on
+    /// stderr; none completed is an error.
+    pub fn read(paths: &[PathBuf], flags: Option<Normalization>) -> Result<Self> {
+        let manifest = match paths {
+            [one] => Manifest::read(one)?,
+            _ => None,
+        };
+        let (read, unreadable) = summaries(paths)?;
+        for warning in &unreadable {
+            crate::commands::output::to_stderr(&format!("warning: skipped {warning}"));
+        }
+        let normalization = match (flags, &manifest) {
+            (Some(n), _) => Some(n),
+            (None, Some(m)) => normalization(m.random_return, m.expert_return)?,
+            (None, None) => None,
+        };
+        let layout = manifest.as_ref().map(Layout::of);
+        let mut groups: Vec<Group> = Vec::new();
+        let mut skipped = Vec::new();
+        for (dir, summary) in read {
+            let folder = dir.file_name().map(|n| n.to_string_lossy().into_owned());
+            let (Some(r), RunStatus::Completed) = (summary.final_eval_return, summary.status)
+            else {
+                skipped.push(format!("{} ({:?})", dir.display(), summary.status));
+                continue;
+            };
+            let cell = layout
+                .as_ref()
+                .zip(folder.as_deref())
+                .and_then(|(l, f)| l.place(f));
+            let (name, row, column) = match cell {
+                Some(placed) => placed,
+                None if layout.is_some() => continue,
+                None => {
+                    let group = group_of(&summary.run_name).to_string();
+                    (group.clone(), group, "final return".to_string())
+                }
+            };
+            let record = RunRecord {
+                name: summary.run_name.clone(),
+                final_return: r,
+                evals: summary.evals.iter().map(|e| (e.step, e.mean)).collect(),
+            };
+            match groups.iter_mut().find(|g| g.name == name) {
+                Some(g) => g.runs.push(record),
+                None => groups.push(Group {
+                    name,
+                    row,
+                    column,
+                    runs: vec![record],
+                }),
+            }
+        }
+        if groups.is_empty() {
+            return Err(Error::spec(format!(
+                "no completed run under {}",
+                paths
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        let row_position = layout.as_ref().map(|l| l.row_position);
+        let (rows, columns, row_axis, numeric_axes) = match &layout {
+            Some(l) => (
+                l.rows.clone(),
+                l.columns.clone(),
+                l.row_axis.clone(),
+                l.numeric.clone(),
+            ),
+            None => {
+                groups.sort_by(|a, b| a.name.cmp(&b.name));
+                (
+                    groups.iter().map(|g| g.row.clone()).collect(),
+                    vec!["final return".to_string()],
+                    "runs".to_string(),
+                    Vec::new(),
+                )
+            }
+        };
+        Ok(Self {
+            groups,
+            skipped,
+            normalization,
+            rows,
+            columns,
+            row_axis,
+            row_position,
+            numeric_axes,
+        })
+    }
+
+    /// The text table: one line per group of completed runs, with the seeds, the mean ±
+    /// std of their final eval returns (each the mean true return of the run's last
+    /// evaluation), the normalized score's mean ± variance (as the paper's tables) when
+    /// the reference returns are known, and every seed's final return; then the runs that
+    /// did not complete.
+    pub fn text_lines(&self) -> Vec<String> {
+        let width = self
+            .groups
+            .iter()
+            .map(|g| g.name.len())
+            .max()
+            .unwrap_or(0)
+            .max(48);
+        let mut lines = vec![format!(
+            "{:<width$} {:>5} {:>20} {:>22}  per seed",
+            "runs", "seeds", "final return", "normalized (var)"
+        )];
+        for group in &self.groups {
+            let returns = group.returns();
+            let (mean, std, _) = stats::mean_and_spread(&returns);
+            let normalized = self.normalization.map_or_else(
+                || "-".to_string(),
+                |n| {
+                    let (m, _, var) = stats::mean_and_spread(&n.scores(&returns));
+                    format!("{m:.3} ± {var:.4}")
+                },
+            );
+            let seeds: Vec<String> = group
+                .runs
+                .iter()
+                .map(|r| {
+                    format!(
+                        "{}={:.1}",
+                        r.name.rsplit_once("__").map_or("", |p| p.1),
+                        r.final_return
+                    )
+                })
+                .collect();
+            lines.push(format!(
+                "{:<width$} {:>5} {:>20} {normalized:>22}  {}",
+                group.name,
+                group.runs.len(),
+                format!("{mean:.1} ± {std:.1}"),
+                seeds.join(" ")
+            ));
+        }
+        if let Some(n) = self.normalization {
+            lines.push(format!(
+                "normalized = (R - {}) / ({} - {}), the random policy's and the expert's returns",
+                n.random, n.expert, n.random
+            ));
+        }
+        for s in &self.skipped {
+            lines.push(format!("not counted (did not complete): {s}"));
+        }
+        lines
+    }
+
+    /// Writes `report.md`, `report.csv`, the learning curves (`curves.png`, `curves.svg`)
+    /// and, for each grid axis of numbers, `return-vs-{axis}.png` / `.svg` into `out`;
+    /// returns the files written.
+    pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>> {
+        std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+        let mut written = Vec::new();
+        let md = out.join("report.md");
+        crate::run_dir::RunDir::write_atomic(&md, table::markdown(self).as_bytes())?;
+        written.push(md);
+        let csv = out.join("report.csv");
+        crate::run_dir::RunDir::write_atomic(&csv, table::csv(self).as_bytes())?;
+        written.push(csv);
+        written.extend(plot::curves(self, out)?);
+        for axis in &self.numeric_axes {
+            written.extend(plot::versus(self, axis, out)?);
+        }
+        Ok(written)
+    }
+
+    fn group(&self, row: &str, column: &str) -> Option<&Group> {
+        self.groups
+            .iter()
+            .find(|g| g.row == row && g.column == column)
+    }
+}
+
+impl Group {
+    fn returns(&self) -> Vec<f64> {
+        self.runs.iter().map(|r| r.final_return).collect()
+    }
+}
+
+/// Where a sweep's cells go in the table.
+struct Layout {
+    row_axis: String,
+    row_position: usize,
+    rows: Vec<String>,
+    columns: Vec<String>,
+    numeric: Vec<NumericAxis>,
+    /// Each cell folder's labels.
+    cells: BTreeMap<String, Vec<String>>,
+}
+
+impl Layout {
+    fn of(m: &Manifest) -> Self {
+        let row_position = m
+            .rows
+            .as_ref()
+            .or_else(|| {
+                m.axes
+                    .iter()
+                    .find(|a| *a == crate::sweep_spec::DEFAULT_ROWS)
+            })
+            .and_then(|r| m.axes.iter().position(|a| a == r))
+            .unwrap_or(0);
+        let row_axis = m
+            .axes
+            .get(row_position)
+            .cloned()
+            .unwrap_or_else(|| "runs".into());
+        let (mut rows, mut columns) = (Vec::new(), Vec::new());
+        for cell in &m.cells {
+            let (row, column) = split_labels(&cell.labels, row_position);
+            if !rows.contains(&row) {
+                rows.push(row);
+            }
+            if !columns.contains(&column) {
+                columns.push(column);
+            }
+        }
+        let numeric = m
+            .axes
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != row_position)
+            .filter_map(|(position, name)| {
+                let values: BTreeMap<String, f64> = m
+                    .values
+                    .iter()
+                    .filter(|(axis, _, _)| axis == name)
+                    .map(|(_, label, v)| (label.clone(), *v))
+                    .collect();
+                (values.len() > 1).then(|| NumericAxis {
+                    name: name.clone(),
+                    position,
+                    values,
+                })
+            })
+            .collect();
+        Self {
+            row_axis,
+            row_position,
+            rows,
+            columns,
+            numeric,
+            cells: m
+                .cells
+                .iter()
+                .map(|c| (c.name.clone(), c.labels.clone()))
+                .collect(),
+        }
+    }
+
+    /// The group, row and column of the cell folder `folder`.
+    fn place(&self, folder: &str) -> Option<(String, String, String)> {
+        let labels = self.cells.get(folder)?;
+        let (row, column) = split_labels(labels, self.row_position);
+        Some((labels.join("__"), row, column))
+    }
+}
+
+/// A cell's row label (the one at `row`) and column label (the others, joined by ` / `;
+/// `all` when there are none).
+fn split_labels(labels: &[String], row: usize) -> (String, String) {
+    let row_label = labels
+        .get(row)
+        .cloned()
+        .unwrap_or_else(|| labels.join("__"));
+    let others: Vec<&str> = labels
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != row)
+        .map(|(_, l)| l.as_str())
+        .collect();
+    let column = if others.is_empty() {
+        "final return".to_string()
+    } else {
+        others.join(" / ")
+    };
+    (row_label, column)
+}
 
 /// The summaries under `paths` (each a run folder, or a folder of run folders), and the
 /// folders whose `summary.json` could not be read, with why: one unreadable run does not
@@ -60,7 +390,7 @@ fn summaries(paths: &[PathBuf]) -> Result<(Vec<RunSummary>, Vec<String>)> {
 
 /// A run name without its seed, `pendulum__sac__const4` for `pendulum__sac__const4__s2`
 /// (or `..._s2-1`, the folder name of a second run of the same name).
-fn group_of(run_name: &str) -> &str {
+pub(crate) fn group_of(run_name: &str) -> &str {
     let Some((group, seed)) = run_name.rsplit_once("__s") else {
         return run_name;
     };
@@ -70,114 +400,6 @@ fn group_of(run_name: &str) -> &str {
         None => digits(seed),
     };
     if seed_ok { group } else { run_name }
-}
-
-fn mean_and_spread(values: &[f64]) -> (f64, f64, f64) {
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-    (mean, var.sqrt(), var)
-}
-
-/// Prints one line per group of completed runs under `paths`: the seeds, the mean ± std of
-/// their final eval returns (each the mean true return of the run's last evaluation), the
-/// normalized score's mean ± variance (as the paper's tables) when `normalization` is given,
-/// and every seed's final return. Runs that did not complete are listed apart; a run whose
-/// `summary.json` cannot be read is skipped with a warning on stderr.
-pub fn report(paths: &[PathBuf], normalization: Option<Normalization>) -> Result<()> {
-    let mut groups: BTreeMap<String, Vec<(String, f64)>> = BTreeMap::new();
-    let mut skipped = Vec::new();
-    let (read, unreadable) = summaries(paths)?;
-    for warning in &unreadable {
-        crate::commands::output::to_stderr(&format!("warning: skipped {warning}"));
-    }
-    for (dir, summary) in read {
-        match (summary.status, summary.final_eval_return) {
-            (RunStatus::Completed, Some(r)) => groups
-                .entry(group_of(&summary.run_name).to_string())
-                .or_default()
-                .push((summary.run_name.clone(), r)),
-            (status, _) => skipped.push(format!("{} ({status:?})", dir.display())),
-        }
-    }
-    if groups.is_empty() {
-        return Err(Error::spec(format!(
-            "no completed run under {}",
-            paths
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    let mut lines = vec![format!(
-        "{:<48} {:>5} {:>20} {:>22}  per seed",
-        "runs", "seeds", "final return", "normalized (var)"
-    )];
-    for (group, runs) in &groups {
-        let returns: Vec<f64> = runs.iter().map(|(_, r)| *r).collect();
-        let (mean, std, _) = mean_and_spread(&returns);
-        let normalized = normalization.map_or_else(
-            || "-".to_string(),
-            |n| {
-                let scores: Vec<f64> = returns.iter().map(|&r| n.score(r)).collect();
-                let (m, _, var) = mean_and_spread(&scores);
-                format!("{m:.3} ± {var:.4}")
-            },
-        );
-        let seeds: Vec<String> = runs
-            .iter()
-            .map(|(name, r)| format!("{}={r:.1}", name.rsplit_once("__").map_or("", |p| p.1)))
-            .collect();
-        lines.push(format!(
-            "{group:<48} {:>5} {:>20} {normalized:>22}  {}",
-            runs.len(),
-            format!("{mean:.1} ± {std:.1}"),
-            seeds.join(" ")
-        ));
-    }
-    if let Some(n) = normalization {
-        lines.push(format!(
-            "normalized = (R - {}) / ({} - {}), the random policy's and the expert's returns",
-            n.random, n.expert, n.random
-        ));
-    }
-    for s in skipped {
-        lines.push(format!("not counted (did not complete): {s}"));
-    }
-    crate::cli::print_lines(lines)
-}
-
-/// Trains every spec of `specs` once per seed of `seeds` (the spec's `seed` replaced),
-/// one after the other, into `options.runs_dir`, then [`report`]s the runs.
-pub fn sweep(
-    specs: &[PathBuf],
-    seeds: &[u64],
-    options: &TrainOptions,
-    normalization: Option<Normalization>,
-) -> Result<()> {
-    let mut specs_read = Vec::with_capacity(specs.len());
-    for path in specs {
-        specs_read.push((path, RunSpec::from_file(path)?));
-    }
-    let mut runs = Vec::new();
-    for (path, spec) in &mut specs_read {
-        for &seed in seeds {
-            spec.seed = seed;
-            crate::cli::print_lines([format!("sweep: {} with seed {seed}", path.display())])?;
-            let outcome = trainer::train(spec, options)
-                .map_err(|e| e.with_origin(&path.display().to_string()))?;
-            if outcome.summary.status == RunStatus::Interrupted {
-                return Err(Error::Other(format!(
-                    "the sweep was stopped during {}; the finished runs are in {}",
-                    outcome.run_dir.display(),
-                    options.runs_dir.display()
-                )));
-            }
-            runs.push(outcome.run_dir);
-        }
-    }
-    report(&runs, normalization)
 }
 
 /// The normalization the `--random-return` and `--expert-return` flags give (both or none).
@@ -198,7 +420,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn seeds_group_and_scores_normalize() {
+    fn seeds_group() {
         assert_eq!(
             group_of("pendulum__sac__const4__s12"),
             "pendulum__sac__const4"
@@ -209,13 +431,13 @@ mod tests {
         );
         assert_eq!(group_of("odd__name"), "odd__name");
         assert_eq!(group_of("odd__sx"), "odd__sx");
-        let n = Normalization {
-            random: -1200.0,
-            expert: -150.0,
-        };
-        assert!((n.score(-150.0) - 1.0).abs() < 1e-12);
-        assert!((n.score(-675.0) - 0.5).abs() < 1e-12);
-        let (mean, std, var) = mean_and_spread(&[1.0, 3.0]);
-        assert_eq!((mean, std, var), (2.0, 1.0, 1.0));
+        assert_eq!(
+            split_labels(&["a".into(), "b".into(), "c".into()], 1),
+            ("b".to_string(), "a / c".to_string())
+        );
+        assert_eq!(
+            split_labels(&["a".into()], 0),
+            ("a".to_string(), "final return".to_string())
+        );
     }
 }

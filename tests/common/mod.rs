@@ -35,7 +35,8 @@ pub fn metrics_without_timings(run_dir: &Path) -> Vec<String> {
         .collect()
 }
 
-/// Every shipped spec (`configs/` and its `datasets/`, `pretrain/` and `experiments/`)
+/// Every shipped spec (`configs/` and its `datasets/`, `pretrain/`, `experiments/` and the
+/// sweep files of `paper/`)
 /// that this build can check: without MuJoCo or Python, the configs that use them are
 /// left out (and `delay-example.toml`, a bare delay table, always).
 pub fn shipped_configs() -> Vec<std::path::PathBuf> {
@@ -46,6 +47,7 @@ pub fn shipped_configs() -> Vec<std::path::PathBuf> {
         "configs/datasets",
         "configs/pretrain",
         "configs/experiments",
+        "configs/paper",
     ] {
         if let Ok(entries) = std::fs::read_dir(root.join(folder)) {
             configs.extend(entries.map(|e| e.unwrap().path()));

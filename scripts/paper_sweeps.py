@@ -1,0 +1,234 @@
+"""Writes configs/paper/*.toml: the DEER paper's tables and figures as deer sweep files.
+
+Each experiment comes twice: at the paper's budget (six MuJoCo envs, 1M env steps, 5 seeds,
+experts trained 1M steps) and as `-small` (HalfCheetah only, 100k env steps, 3 seeds, experts
+trained 100k steps), which fits a 2-core machine in hours rather than months. The sweeps
+are generated so that the per-env pretraining data (the paper's appendix table "Datasets for
+pretraining") and the settings stay the same across files; run this after changing it:
+
+    python3 scripts/paper_sweeps.py
+
+`deer check configs/paper/<file>` expands and checks every cell (CI does, for every file).
+Methods the paper compares that deer does not have yet are left out and named in each file's
+header: DATS (model-based), PEX (offline-to-online).
+"""
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "configs" / "paper"
+
+ENVS = ["ant", "half_cheetah", "hopper", "swimmer", "walker2d", "reacher"]
+# The appendix's "Datasets for pretraining": (random, expert) episodes per case.
+MIMIC = {"ant": (100, 10), "half_cheetah": (500, 10), "hopper": (800, 10),
+         "swimmer": (500, 10), "walker2d": (8000, 60), "reacher": (2000, 10)}
+RANDOM = {e: int(n) for e, n in {"ant": 200, "half_cheetah": 600, "hopper": 1000,
+                                 "swimmer": 600, "walker2d": 9000, "reacher": 2100}.items()}
+EXPERT = {"ant": 200, "half_cheetah": 100, "hopper": 400, "swimmer": 100,
+          "walker2d": 1400, "reacher": 200}
+
+
+def read_expert_counts():
+    """The expert-only episode counts, as the committed dataset configs give them."""
+    counts = {}
+    for env in ENVS:
+        name = env.replace("_", "-")
+        text = (ROOT / "configs" / "datasets" / f"{name}-expert.toml").read_text()
+        counts[env] = int(text.split("episodes = ")[1].split()[0])
+    return counts
+
+
+class Budget:
+    def __init__(self, small):
+        self.small = small
+        self.envs = ["half_cheetah"] if small else ENVS
+        self.steps = 100_000 if small else 1_000_000
+        self.expert_steps = 100_000 if small else 1_000_000
+        self.seeds = [1, 2, 3] if small else [1, 2, 3, 4, 5]
+        self.eval_every = 10_000 if small else 20_000
+
+
+def base(b, hidden=256):
+    return f"""[base]
+[base.env]
+type = "{b.envs[0]}"
+[base.delay]
+type = "constant"
+delay = 4
+[base.agent]
+type = "sac"
+[base.train]
+total_steps = {b.steps}
+warmup_steps = 5000
+[base.eval]
+every = {b.eval_every}
+episodes = 5
+"""
+
+
+def pretrain(hidden=256):
+    return ("{ seed = 0, max_delay = 8, model = { hidden = " + str(hidden) + ", embedding = 64 }, "
+            "train = { epochs = 10, batches_per_epoch = 1000, batch_size = 256, patience = 3, "
+            "validation_pairs = 10000 } }")
+
+
+METHODS = {
+    "deer": 'encoder = {{ type = "gru_seq2seq", pretrain = {p} }}',
+    "dolps": 'encoder = {{ type = "predicted_state", pretrain = {p} }}',
+    "sacas": 'encoder = { type = "augmented" }',
+    "rlrd": 'encoder = { type = "identity" }\nagent = { type = "dcac" }',
+    "online-deer": ('encoder = { type = "online_seq2seq", refit_every = 300000, '
+                    'model = { hidden = 256, embedding = 64 }, '
+                    'train = { epochs = 10, batches_per_epoch = 1000, batch_size = 256, '
+                    'validation_pairs = 10000 } }'),
+}
+PRETRAINED = ["deer", "dolps"]
+
+
+def methods(names, hidden=256):
+    out = []
+    for m in names:
+        body = METHODS[m].format(p=pretrain(hidden)) if m in PRETRAINED else METHODS[m]
+        out.append(f"[axes.method.{m}]\n{body}\n")
+    return "\n".join(out)
+
+
+def envs(b):
+    if len(b.envs) == 1:
+        return ""
+    return "\n".join(f'[axes.env.{e}]\nenv = {{ type = "{e}" }}\n' for e in b.envs)
+
+
+def expert_source(b, env, episodes):
+    return (f'{{ policy = "expert", episodes = {episodes}, train = {{ seed = 1, '
+            f'env = {{ type = "{env}" }}, agent = {{ type = "sac" }}, '
+            f'train = {{ total_steps = {b.expert_steps}, warmup_steps = 5000 }}, '
+            f'eval = {{ every = 0, episodes = 5 }} }} }}')
+
+
+def collect(b, env, case="mimic"):
+    if case == "mimic":
+        r, e = MIMIC[env]
+        sources = f'{{ policy = "random", episodes = {r} }}, {expert_source(b, env, e)}'
+    elif case == "random":
+        sources = f'{{ policy = "random", episodes = {RANDOM[env]} }}'
+    else:
+        sources = expert_source(b, env, EXPERT_COUNTS[env])
+    return f'{{ seed = 0, env = {{ type = "{env}" }}, sources = [{sources}] }}'
+
+
+def pretrain_data(b, pretrained, dataset_axis=False):
+    """The [[when]] tables giving each env's pretraining data to the methods that pretrain."""
+    out = []
+    cases = ["mimic", "random", "expert"] if dataset_axis else ["mimic"]
+    for env in b.envs:
+        for case in cases:
+            match = ('method = "' + pretrained[0] + '"' if len(pretrained) == 1
+                     else f'method = {pretrained!r}'.replace("'", '"'))
+            if len(b.envs) > 1:
+                match += f'\nenv = "{env}"'
+            if dataset_axis:
+                match += f'\ndataset = "{case}"'
+            out.append(f"[[when]]\n{match}\n[when.set]\n"
+                       f'"encoder.pretrain.collect" = {collect(b, env, case)}\n')
+    return "\n".join(out)
+
+
+def header(title, b, extra=""):
+    budget = ("HalfCheetah only, 100k env steps per run, 3 seeds, experts trained 100k steps"
+              if b.small else "the paper's: six MuJoCo envs, 1M env steps per run, 5 seeds")
+    return (f"# {title}\n# Budget: {budget}.\n{extra}"
+            "# Generated by scripts/paper_sweeps.py; `deer check` this file to see its cells.\n"
+            "# Not here yet: DATS and PEX (the paper compares them too).\n")
+
+
+def sweep(name, b, body, title, extra=""):
+    suffix = "-small" if b.small else ""
+    seeds = ", ".join(str(s) for s in b.seeds)
+    text = (header(title, b, extra) + f'kind = "sweep"\nname = "paper-{name}{suffix}"\n'
+            f"seeds = [{seeds}]\n\n[report]\nrows = \"method\"\n\n" + body)
+    (OUT / f"{name}{suffix}.toml").write_text(text)
+
+
+def write_all(b):
+    delays = [0, 2, 4, 8] if b.small else [0, 1, 2, 4, 6, 8]
+    # Figure "Comparison of algorithms under diverse constant delays".
+    sweep("constant-delays", b,
+          base(b) + "\n" + envs(b) + "\n" + methods(["deer", "rlrd", "sacas"]) +
+          f'\n[grid]\n"delay.delay" = {delays}\n\n' + pretrain_data(b, ["deer"]) +
+          '\n# DC/AC needs an observation delay (d_I >= 1).\n'
+          '[[when]]\nmethod = "rlrd"\n"delay.delay" = "delay-0"\nskip = true\n',
+          "The paper's constant-delay comparison: DEER, RLRD (DC/AC) and SACAS at delays "
+          + ", ".join(map(str, delays)) + ".")
+    # Figure "Comparison of algorithms under diverse random delays".
+    sweep("random-drops", b,
+          base(b).replace('type = "constant"\ndelay = 4',
+                          'type = "random_dropping"\nd_i = 2\nd_m = 4\nmu = 0.4')
+          + "\n" + envs(b) + "\n" + methods(["deer", "rlrd", "sacas"]) +
+          '\n[grid]\n"delay.mu" = [0.2, 0.4, 0.6]\n\n' + pretrain_data(b, ["deer"]),
+          "The paper's random-drop comparison: d_I = 2, d_M = 4, mu = 0.2, 0.4, 0.6.")
+    # Table "DEER's performance in various dimensions" (K1 = 128, 256, 512).
+    dims = base(b) + "\n" + envs(b) + "\n[axes.method.deer]\n" + \
+        METHODS["deer"].format(p=pretrain()) + "\n\n"
+    dims += ("[axes.setting.delay-1]\ndelay = { type = \"constant\", delay = 1 }\n"
+             if not b.small else "")
+    for d in ([2, 4, 6, 8] if not b.small else [4, 8]):
+        dims += f"[axes.setting.delay-{d}]\ndelay = {{ type = \"constant\", delay = {d} }}\n"
+    for mu in ([0.2, 0.4, 0.6] if not b.small else [0.4]):
+        dims += (f"[axes.setting.\"drop-{mu}\"]\ndelay = {{ type = \"random_dropping\", d_i = 2, "
+                 f"d_m = 4, mu = {mu} }}\n")
+    dims += '\n[grid]\n"encoder.pretrain.model.hidden" = [128, 256, 512]\n\n'
+    dims += pretrain_data(b, ["deer"])
+    sweep("dimensions", b, dims,
+          "The paper's table of representation sizes K1 = 128, 256, 512 over delays and drops.")
+    # Table "Comparison of different offline datasets" (delay 4).
+    data = base(b) + "\n" + envs(b) + "\n" + methods(["deer"]) + "\n"
+    data += "[axes.dataset.random]\n[axes.dataset.mimic]\n[axes.dataset.expert]\n\n"
+    data += pretrain_data(b, ["deer"], dataset_axis=True)
+    sweep("datasets", b, data,
+          "The paper's dataset composition table at delay 4: entirely random, mimicking reality "
+          "(many random, few expert), entirely expert episodes.")
+    # Table "Comparison of DEER and DOLPS under delay values of 4 and 6".
+    sweep("deer-vs-dolps", b,
+          base(b) + "\n" + envs(b) + "\n" + methods(["deer", "dolps"]) +
+          '\n[grid]\n"delay.delay" = [4, 6]\n\n' + pretrain_data(b, PRETRAINED),
+          "The paper's ablation: DEER's representation against DOLPS's predicted state.")
+    # Table "Comparison of Online DEER and Offline DEER with a delay of 4".
+    sweep("online-deer", b,
+          base(b) + "\n" + envs(b) + "\n" + methods(["deer", "online-deer"]) + "\n" +
+          pretrain_data(b, ["deer"]),
+          "The paper's online-DEER ablation at delay 4 (online-DEER refits every 300 000 steps).")
+    # The time analysis: Hopper, delay 4, 3 seeds of 1M steps (the paper's "time comparison").
+    t = Budget(b.small)
+    t.envs = ["half_cheetah"] if b.small else ["hopper"]
+    t.seeds = [1, 2, 3]
+    sweep("time-analysis", t,
+          base(t) + "\n" + methods(["deer", "rlrd", "sacas"]) + "\n" + pretrain_data(t, ["deer"]),
+          "The paper's time comparison: wall clock per method, Hopper at delay 4, 3 seeds "
+          "(`deer report` prints steps/s per run).")
+    # Figure "different number of expert trajectories in Walker2d".
+    w = Budget(b.small)
+    w.envs = ["half_cheetah"] if b.small else ["walker2d"]
+    counts = [10, 30, 60] if b.small else [10, 30, 60, 120]
+    r = MIMIC[w.envs[0]][0]
+    body = base(w) + "\n" + methods(["deer"]) + "\n"
+    for n in counts:
+        body += f"[axes.experts.experts-{n}]\n"
+    body += "\n"
+    for d in ([4] if b.small else [2, 4, 6]):
+        body += f"[axes.setting.delay-{d}]\ndelay = {{ type = \"constant\", delay = {d} }}\n"
+    body += "[axes.setting.\"drop-0.4\"]\ndelay = { type = \"random_dropping\", d_i = 2, d_m = 4, mu = 0.4 }\n\n"
+    for n in counts:
+        sources = f'{{ policy = "random", episodes = {r} }}, {expert_source(w, w.envs[0], n)}'
+        body += (f'[[when]]\nexperts = "experts-{n}"\n[when.set]\n"encoder.pretrain.collect" = '
+                 f'{{ seed = 0, env = {{ type = "{w.envs[0]}" }}, sources = [{sources}] }}\n\n')
+    sweep("expert-count", w, body,
+          "The paper's figure of DEER with different numbers of expert episodes "
+          f"({', '.join(map(str, counts))}) in the pretraining data, at delays and drops.")
+
+
+EXPERT_COUNTS = read_expert_counts()
+OUT.mkdir(parents=True, exist_ok=True)
+for small in (False, True):
+    write_all(Budget(small))
+print("wrote", ", ".join(sorted(p.name for p in OUT.glob("*.toml"))))
