@@ -99,6 +99,7 @@ fn stages_are_built_once_and_reused_by_other_seeds_and_encoders() {
     let mut kinds: Vec<String> = std::fs::read_dir(&artifacts)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|name| name != deer::artifacts::LOCKS_DIR)
         .collect();
     kinds.sort();
     assert_eq!(kinds.len(), 3, "{kinds:?}");

@@ -116,6 +116,14 @@ fn cases() -> Vec<Case> {
         let mut root = toml::Value::Table(toml::from_str(&text).unwrap());
         if let toml::Value::Table(t) = &mut root {
             t.remove("kind");
+            // A sweep's `base` path is relative to its file; the cases are written elsewhere.
+            if let Some(toml::Value::String(base)) = t.get("base") {
+                let absolute = config.parent().unwrap().join(base);
+                t.insert(
+                    "base".into(),
+                    toml::Value::String(absolute.to_string_lossy().into_owned()),
+                );
+            }
         }
         let mut paths = Vec::new();
         leaves(&root, &mut Vec::new(), &mut paths);

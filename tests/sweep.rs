@@ -204,7 +204,10 @@ fn bad_sweeps_are_refused_before_anything_runs() {
         let out = deer(args, dir.path());
         assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
         let err = stderr(&out);
-        assert!(err.contains("sweep.toml, cell sacas__dleay-1__s1"), "{err}");
+        assert!(
+            err.contains("sweep.toml, cell sacas__dleay-1__s1 (method: sacas"),
+            "{err}"
+        );
         assert!(err.contains("dleay"), "{err}");
     }
     assert!(!dir.path().join("runs").exists(), "nothing was written");

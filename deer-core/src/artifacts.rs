@@ -16,6 +16,10 @@ use crate::rng::derive_seed;
 /// The file a complete artifact holds its spec in.
 pub const SPEC_FILE: &str = "artifact.toml";
 
+/// The store's subfolder of lock files, one per artifact ever built (hidden, so a listing
+/// of the store shows its artifacts).
+pub const LOCKS_DIR: &str = ".locks";
+
 /// The environment variable that moves the store (default `.deer/artifacts`, relative to
 /// the working folder).
 pub const ROOT_VAR: &str = "DEER_ARTIFACTS";
@@ -73,7 +77,7 @@ impl ArtifactStore {
             return Ok(dir);
         }
         std::fs::create_dir_all(&self.root).map_err(|e| Error::io(&self.root, e))?;
-        // One builder per artifact: a process that finds the lock held waits for it, then
+        // One builder per artifact: a process that finds its lock held waits for it, then
         // takes what the other built (sweep cells running in parallel build a stage once).
         let _lock = self.lock(&key, what, progress)?;
         if let Some(dir) = self.built(kind, spec) {
@@ -107,10 +111,12 @@ impl ArtifactStore {
 }
 
 impl ArtifactStore {
-    /// Holds `<key>.lock` (an OS file lock, released when the file is dropped or the
-    /// process ends, however it ends), waiting while another process holds it.
+    /// Holds `.locks/<key>.lock` (an OS file lock, released when the file is dropped or
+    /// the process ends, however it ends), waiting while another process holds it.
     fn lock(&self, key: &str, what: &str, progress: &Progress) -> Result<std::fs::File> {
-        let path = self.root.join(format!("{key}.lock"));
+        let locks = self.root.join(LOCKS_DIR);
+        std::fs::create_dir_all(&locks).map_err(|e| Error::io(&locks, e))?;
+        let path = locks.join(format!("{key}.lock"));
         let file = std::fs::File::options()
             .create(true)
             .write(true)

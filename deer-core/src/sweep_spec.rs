@@ -315,8 +315,11 @@ impl SweepSpec {
                 let body = toml::to_string(&table)
                     .map_err(|e| Error::Other(format!("cell {name}: cannot write TOML: {e}")))?;
                 let spec = format!("kind = \"run\"\n{body}");
-                let origin = format!("{}, cell {name}", self.origin);
-                RunSpec::from_toml_str(&spec, &origin)?;
+                let options: Vec<String> =
+                    labels.iter().map(|(a, l)| format!("{a}: {l}")).collect();
+                let origin = format!("{}, cell {name} ({})", self.origin, options.join(", "));
+                RunSpec::from_toml_str(&spec, &origin)
+                    .map_err(|e| with_cell_line(e, &origin, &spec))?;
                 cells.push(Cell {
                     name,
                     labels: labels.clone(),
@@ -328,6 +331,28 @@ impl SweepSpec {
                 return Ok(cells);
             }
         }
+    }
+}
+
+/// `error` (from parsing a cell's `spec`, named `origin`) with the line of the cell's spec
+/// it points at, when it points at one and does not show it already: that line is nowhere
+/// in the sweep file as written.
+fn with_cell_line(error: Error, origin: &str, spec: &str) -> Error {
+    let Error::Spec(message) = error else {
+        return error;
+    };
+    let line = message
+        .strip_prefix(origin)
+        .and_then(|rest| rest.strip_prefix(':'))
+        .and_then(|rest| rest.split(':').next())
+        .and_then(|n| n.parse::<usize>().ok())
+        .and_then(|n| spec.lines().nth(n.wrapping_sub(1)))
+        .map(str::trim);
+    match line {
+        Some(line) if !line.is_empty() && !message.contains(line) => {
+            Error::Spec(format!("{message}\n    {line}"))
+        }
+        _ => Error::Spec(message),
     }
 }
 
@@ -364,10 +389,10 @@ fn is_file_safe(name: &str) -> bool {
 /// A base run spec from its file, without its `kind` line.
 fn read_base(path: &std::path::Path) -> Result<toml::Table> {
     let origin = path.display().to_string();
-    // Parsing it alone first gives its own errors their own file and line.
-    RunSpec::from_file(path)?;
     let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::spec(format!("cannot read the base spec {origin}: {e}")))?;
+        .map_err(|e| Error::spec(format!("`base` = {origin}: cannot read the run spec: {e}")))?;
+    // Parsing it alone first gives its own errors their own file and line.
+    RunSpec::from_toml_str(&text, &origin)?;
     let mut table: toml::Table =
         toml::from_str(&text).map_err(|e| Error::spec(format!("{origin}: invalid TOML: {e}")))?;
     table.remove("kind");

@@ -21,6 +21,8 @@ pub enum CellState {
     Unresumable,
     /// An error stopped it.
     Failed(String),
+    /// It holds a run of another spec than the cell's (the sweep file changed since).
+    Foreign,
 }
 
 /// What a sweep does with a cell.
@@ -38,8 +40,8 @@ pub(super) enum Action {
 }
 
 impl CellState {
-    /// The state of the run folder `run`.
-    pub fn of(run: &Path) -> Result<Self> {
+    /// The state of the run folder `run` of a cell whose resolved run spec is `spec`.
+    pub fn of(run: &Path, spec: &str) -> Result<Self> {
         let empty = match std::fs::read_dir(run) {
             Ok(mut entries) => entries.next().is_none(),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Self::New),
@@ -47,6 +49,11 @@ impl CellState {
         };
         if empty {
             return Ok(Self::New);
+        }
+        if let Ok(held) = std::fs::read_to_string(run.join("spec.toml"))
+            && held != spec
+        {
+            return Ok(Self::Foreign);
         }
         let summary = std::fs::read_to_string(run.join("summary.json"))
             .ok()
@@ -73,6 +80,11 @@ impl CellState {
             Self::Failed(e) => Action::Skip(format!(
                 "failed before ({e}), skipped: --retry-failed runs it again"
             )),
+            Self::Foreign => Action::Skip(
+                "its folder holds a run of another spec (did the sweep file change?), \
+                 skipped: move the folder away to run this cell"
+                    .into(),
+            ),
         }
     }
 }
@@ -86,6 +98,7 @@ impl fmt::Display for CellState {
             Self::Killed => "killed after a checkpoint",
             Self::Unresumable => "stopped before its first checkpoint",
             Self::Failed(_) => "failed",
+            Self::Foreign => "another spec's run",
         })
     }
 }
@@ -127,17 +140,18 @@ mod tests {
     fn each_folder_state_gets_its_action_and_nothing_is_deleted() {
         let dir = tempfile::tempdir().unwrap();
         let run = dir.path().join("cell");
-        assert_eq!(CellState::of(&run).unwrap(), CellState::New);
+        let of = |run: &Path| CellState::of(run, "seed = 1\n").unwrap();
+        assert_eq!(of(&run), CellState::New);
         std::fs::create_dir(&run).unwrap();
-        assert_eq!(CellState::of(&run).unwrap(), CellState::New);
+        assert_eq!(of(&run), CellState::New);
         std::fs::write(run.join("metrics.csv"), "step\n").unwrap();
-        assert_eq!(CellState::of(&run).unwrap(), CellState::Unresumable);
+        assert_eq!(of(&run), CellState::Unresumable);
         assert_eq!(
             CellState::Unresumable.action(false),
             Action::Start { move_aside: true }
         );
         std::fs::create_dir(run.join("checkpoint")).unwrap();
-        assert_eq!(CellState::of(&run).unwrap(), CellState::Killed);
+        assert_eq!(of(&run), CellState::Killed);
         assert_eq!(CellState::Killed.action(false), Action::Resume);
         for (status, state) in [
             ("completed", CellState::Completed),
@@ -145,7 +159,7 @@ mod tests {
             ("failed", CellState::Failed("boom".into())),
         ] {
             std::fs::write(run.join("summary.json"), summary(status)).unwrap();
-            assert_eq!(CellState::of(&run).unwrap(), state);
+            assert_eq!(of(&run), state);
         }
         assert!(matches!(CellState::Completed.action(true), Action::Skip(_)));
         assert!(matches!(
@@ -156,6 +170,11 @@ mod tests {
             CellState::Failed("e".into()).action(true),
             Action::Start { move_aside: true }
         );
+        std::fs::write(run.join("spec.toml"), "seed = 1\n").unwrap();
+        assert_eq!(of(&run), CellState::Failed("boom".into()));
+        std::fs::write(run.join("spec.toml"), "seed = 2\n").unwrap();
+        assert_eq!(of(&run), CellState::Foreign);
+        assert!(matches!(CellState::Foreign.action(true), Action::Skip(_)));
         let old = move_aside(&run).unwrap();
         assert_eq!(old, dir.path().join("cell.old-1"));
         assert!(old.join("summary.json").is_file() && !run.exists());

@@ -238,7 +238,8 @@ impl Sweep {
         let mut failed_before = Vec::new();
         for cell in &self.cells {
             let run = self.folder.join(&cell.name);
-            let state = CellState::of(&run)?;
+            let resolved = crate::RunSpec::from_toml_str(&cell.spec, &cell.name)?.to_toml()?;
+            let state = CellState::of(&run, &resolved)?;
             let spec_path = self
                 .folder
                 .join("cells")

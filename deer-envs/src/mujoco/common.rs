@@ -27,11 +27,31 @@ pub(crate) fn clip(x: f64, lo: f64, hi: f64) -> f64 {
 }
 
 /// `np.linalg.norm(x)` for a short float64 vector: `sqrt(x.dot(x))`, where the dot product is
-/// OpenBLAS's `ddot`, whose scalar loop (every vector under 16 values) accumulates with fused
-/// multiply-adds from 0 in order. Measured against NumPy 2.4.6 (scipy-openblas 0.3.31) on
-/// 3-vectors: the FMA chain matched every case, a plain sum of squares about 79 % of them.
+/// OpenBLAS's `ddot`, whose scalar loop (every vector under 16 values) accumulates from 0 in
+/// order: with fused multiply-adds in the kernels OpenBLAS picks on AVX-512 processors
+/// (compiled for them), with a multiply then an add in the AVX2 ones. Measured against NumPy
+/// 2.4.6 (scipy-openblas 0.3.31) on 3-vectors: on an Intel Xeon with AVX-512 the FMA chain
+/// matched every case (a plain sum of squares about 79 % of them); on an AMD EPYC with AVX2
+/// only, the plain sum matched 20 000 of 20 000.
 pub(crate) fn norm(x: &[f64]) -> f64 {
-    x.iter().fold(0.0f64, |acc, &v| v.mul_add(v, acc)).sqrt()
+    if openblas_fuses_its_scalar_loop() {
+        x.iter().fold(0.0f64, |acc, &v| v.mul_add(v, acc)).sqrt()
+    } else {
+        x.iter().fold(0.0f64, |acc, &v| acc + v * v).sqrt()
+    }
+}
+
+/// Whether this processor gets OpenBLAS's AVX-512 kernels, whose scalar loops fuse (see
+/// [`norm`]); elsewhere than x86-64, as measured nowhere yet, the fused form.
+fn openblas_fuses_its_scalar_loop() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        true
+    }
 }
 
 /// `weight * np.sum(np.square(action))` for a float32 action: NumPy 2 keeps it float32 (the
