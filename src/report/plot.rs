@@ -72,7 +72,12 @@ pub(super) fn curves(report: &Report, out: &Path) -> Result<Vec<PathBuf>> {
         .columns
         .iter()
         .map(|column| Panel {
-            title: column.clone(),
+            // Loose runs have one column, named for the table: say what the curves are.
+            title: if report.row_position.is_some() {
+                column.clone()
+            } else {
+                "mean evaluation return, 95% band over seeds".to_string()
+            },
             x_label: "env steps".into(),
             y_label: "evaluation return".into(),
             lines: report
@@ -230,6 +235,7 @@ fn draw_panel<B: DrawingBackend>(
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FAMILY, 17))
         .margin(10)
+        .margin_right(28)
         .x_label_area_size(38)
         .y_label_area_size(58)
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
@@ -285,7 +291,9 @@ fn draw_panel<B: DrawingBackend>(
 /// A tick label: `12k`, `1.5M`, `-0.25`.
 fn short(v: f64) -> String {
     let a = v.abs();
-    if a >= 1e6 {
+    if a == 0.0 {
+        "0".to_string()
+    } else if a >= 1e6 {
         format!("{:.1}M", v / 1e6).replace(".0M", "M")
     } else if a >= 1e4 {
         format!("{:.0}k", v / 1e3)
