@@ -14,6 +14,7 @@ mod commands;
 mod env_tools;
 mod logger;
 mod minari_tools;
+mod probe;
 mod report;
 mod sweep;
 pub mod torch_reference;

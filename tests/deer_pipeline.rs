@@ -225,6 +225,107 @@ fn pretrain_writes_per_delay_errors_and_a_checkpoint_from_a_collected_file() {
     );
 }
 
+#[test]
+fn a_normalised_pretraining_keeps_its_statistics_and_probe_scores_each_representation() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("data.toml"),
+        "[env]\ntype = \"pendulum\"\n[[sources]]\npolicy = \"random\"\nepisodes = 8\n",
+    )
+    .unwrap();
+    let out = deer(&["collect", "data.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    std::fs::write(
+        dir.path().join("p.toml"),
+        "dataset = \"datasets/data.safetensors\"\nmax_delay = 3\nvalidation_fraction = 0.25\n\
+         normalize_states = true\n[model]\nhidden = 8\nembedding = 4\n[train]\nepochs = 1\n\
+         batches_per_epoch = 3\nbatch_size = 16\n",
+    )
+    .unwrap();
+    let out = deer(&["pretrain", "p.toml", "--quiet"], dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let folder = "pretrained/data__k8__d3__s0";
+    let info = std::fs::read_to_string(dir.path().join(folder).join("model.toml")).unwrap();
+    let info: toml::Table = toml::from_str(&info).unwrap();
+    let stats = info["normalization"].as_table().unwrap();
+    assert_eq!(stats["mean"].as_array().unwrap().len(), 3, "{stats:?}");
+    // Pendulum's angular velocity spreads over several units, cos and sin within 1.
+    let std: Vec<f64> = stats["std"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_float().unwrap())
+        .collect();
+    assert!(std[2] > 1.0 && std[0] < 1.0, "{std:?}");
+    let out = deer(
+        &["probe", folder, "--states", "400", "--csv", "probe.csv"],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(text.contains("the 2 episodes"), "{text}");
+    assert!(text.contains("states normalised"), "{text}");
+    let r2 = |label: &str| -> Vec<f64> {
+        let line = text.lines().find(|l| l.starts_with(label)).unwrap();
+        line[label.len()..]
+            .split_whitespace()
+            .skip(1)
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    for label in [
+        "gru_seq2seq (DEER)",
+        "predicted_state (DOLPS)",
+        "augmented (SACAS)",
+        "received state",
+    ] {
+        let scores = r2(label);
+        assert_eq!(scores.len(), 4, "{label}: d=1..3 and the mean:\n{text}");
+        assert!(scores.iter().all(|v| *v <= 1.0), "{label}: {scores:?}");
+    }
+    // One step of 0.05 s later, the state is nearly a linear function of the received one;
+    // the augmented state holds the received state and the actions, so it is no worse.
+    let (received, augmented) = (r2("received state"), r2("augmented (SACAS)"));
+    assert!(received[0] > 0.8, "{received:?}");
+    assert!(
+        augmented[0] >= received[0] - 0.02,
+        "{augmented:?} vs {received:?}"
+    );
+    let csv = std::fs::read_to_string(dir.path().join("probe.csv")).unwrap();
+    assert!(
+        csv.starts_with("representation,dim,delay,state_dim,r2\n"),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), 1 + 4 * 3 * (1 + 3));
+    // An encoder without a pretraining needs --dataset to be probed.
+    std::fs::write(
+        dir.path().join("run.toml"),
+        "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 2\n[encoder]\n\
+         type = \"augmented\"\n",
+    )
+    .unwrap();
+    let out = deer(&["probe", "run.toml"], dir.path());
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--dataset"), "{}", stderr(&out));
+    let out = deer(
+        &[
+            "probe",
+            "run.toml",
+            "--dataset",
+            "datasets/data.safetensors",
+            "--states",
+            "400",
+        ],
+        dir.path(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stdout(&out).contains("every episode of"),
+        "{}",
+        stdout(&out)
+    );
+}
+
 /// An online-DEER run on Pendulum under random drops, refit every 100 steps.
 const ONLINE: &str = r#"seed = 3
 [env]

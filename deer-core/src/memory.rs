@@ -75,6 +75,32 @@ impl MemoryEstimate {
     }
 }
 
+/// `rows × width` zeros for a buffer of `owner` (named with `what` in the error), or an
+/// error, not an abort, when they do not fit in memory.
+///
+/// The zeros come from the allocator's zeroed pages (`vec![0; n]` is `calloc`), so a large
+/// replay buffer is not written at creation: `deer check` builds hundreds of agents in
+/// seconds, and a run's resident memory grows as its buffer fills.
+pub fn zeros<T: Clone + Default>(
+    owner: &str,
+    rows: usize,
+    width: usize,
+    what: &str,
+) -> Result<Vec<T>> {
+    let refuse = || {
+        Error::Other(format!(
+            "{owner} of {rows} transitions cannot hold its {what} ({rows} x {width} values): \
+             not enough memory"
+        ))
+    };
+    let len = rows.checked_mul(width).ok_or_else(refuse)?;
+    // A fallible probe of the address space first: `vec!` itself aborts when it fails.
+    Vec::<T>::new()
+        .try_reserve_exact(len)
+        .map_err(|_| refuse())?;
+    Ok(vec![T::default(); len])
+}
+
 /// `bytes` as a short human figure, e.g. `1.5 GiB`.
 pub fn human(bytes: u64) -> String {
     const UNITS: [&str; 6] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB"];

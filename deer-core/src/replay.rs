@@ -6,6 +6,7 @@ use std::path::Path;
 use rand::Rng;
 
 use crate::error::{Error, Result};
+use crate::memory::zeros;
 use crate::tensor_file::{self, Column, TensorFile};
 
 /// The `format` metadata value of a saved buffer.
@@ -47,21 +48,6 @@ pub struct Batch {
     pub truncated: Vec<f32>,
 }
 
-/// `rows × width` zeros, or an error (not an abort) when they do not fit in memory.
-fn zeroed<T: Clone + Default>(rows: usize, width: usize, what: &str) -> Result<Vec<T>> {
-    let refuse = || {
-        Error::Other(format!(
-            "a replay buffer of {rows} transitions cannot hold its {what} ({rows} x {width} \
-             values): not enough memory"
-        ))
-    };
-    let len = rows.checked_mul(width).ok_or_else(refuse)?;
-    let mut values = Vec::new();
-    values.try_reserve_exact(len).map_err(|_| refuse())?;
-    values.resize(len, T::default());
-    Ok(values)
-}
-
 impl ReplayBuffer {
     /// An empty buffer for `capacity` transitions of the given sizes.
     pub fn new(capacity: usize, obs_dim: usize, action_dim: usize) -> Result<Self> {
@@ -72,12 +58,12 @@ impl ReplayBuffer {
             capacity,
             obs_dim,
             action_dim,
-            obs: zeroed(capacity, obs_dim, "observations")?,
-            next_obs: zeroed(capacity, obs_dim, "next observations")?,
-            actions: zeroed(capacity, action_dim, "actions")?,
-            rewards: zeroed(capacity, 1, "rewards")?,
-            terminated: zeroed(capacity, 1, "flags")?,
-            truncated: zeroed(capacity, 1, "flags")?,
+            obs: zeros("a replay buffer", capacity, obs_dim, "observations")?,
+            next_obs: zeros("a replay buffer", capacity, obs_dim, "next observations")?,
+            actions: zeros("a replay buffer", capacity, action_dim, "actions")?,
+            rewards: zeros("a replay buffer", capacity, 1, "rewards")?,
+            terminated: zeros("a replay buffer", capacity, 1, "flags")?,
+            truncated: zeros("a replay buffer", capacity, 1, "flags")?,
             len: 0,
             next: 0,
         })

@@ -25,6 +25,8 @@ pub struct Pair {
 
 pub use deer_nn::seq2seq::Seq2SeqBatch;
 
+use crate::state_normalization::StateNormalization;
+
 /// The pairs of a set of trajectories, split into training and validation by episode.
 #[derive(Clone, Debug)]
 pub struct InfoStateDataset {
@@ -32,6 +34,10 @@ pub struct InfoStateDataset {
     max_delay: usize,
     train: Vec<Pair>,
     validation: Vec<Pair>,
+    /// Per episode, whether it is held out.
+    is_validation: Vec<bool>,
+    /// What batches standardise their states with, if anything.
+    normalization: Option<StateNormalization>,
 }
 
 impl InfoStateDataset {
@@ -88,7 +94,40 @@ impl InfoStateDataset {
             max_delay,
             train,
             validation,
+            is_validation,
+            normalization: None,
         })
+    }
+
+    /// The same pairs, their batches' states (inputs and targets) standardised with the
+    /// statistics of the training episodes' states (never the held-out ones).
+    pub fn with_state_normalization(mut self) -> Result<Self> {
+        let s = self.data.obs_dim();
+        let mut rows = Vec::new();
+        let mut obs_row = 0;
+        for (k, &len) in self.data.episode_lengths().iter().enumerate() {
+            if !self.is_validation[k] {
+                rows.extend(obs_row..obs_row + len + 1);
+            }
+            obs_row += len + 1;
+        }
+        let observations = self.data.observations();
+        let stats = StateNormalization::of_rows(
+            rows.iter().map(|&r| &observations[r * s..(r + 1) * s]),
+            s,
+        )?;
+        self.normalization = Some(stats);
+        Ok(self)
+    }
+
+    /// The statistics batches are standardised with, if any.
+    pub fn normalization(&self) -> Option<&StateNormalization> {
+        self.normalization.as_ref()
+    }
+
+    /// Whether episode `k` is held out for validation.
+    pub fn is_validation_episode(&self, k: usize) -> bool {
+        self.is_validation.get(k).copied().unwrap_or(false)
     }
 
     /// The trajectories the pairs index.
@@ -135,6 +174,10 @@ impl InfoStateDataset {
             batch.targets[b * d * s..(b * d + k) * s]
                 .copy_from_slice(&observations[(pair.obs_row + 1) * s..(pair.obs_row + 1 + k) * s]);
             batch.delays.push(k);
+            if let Some(stats) = &self.normalization {
+                stats.normalize(&mut batch.states[b * s..(b + 1) * s]);
+                stats.normalize(&mut batch.targets[b * d * s..(b * d + k) * s]);
+            }
         }
         batch
     }
@@ -208,5 +251,26 @@ mod tests {
         assert_eq!(again.validation(), set.validation());
         assert!(InfoStateDataset::new(data.clone(), 0, 0.2, 7).is_err());
         assert!(InfoStateDataset::new(data, 3, 1.0, 7).is_err());
+    }
+
+    #[test]
+    fn normalised_batches_use_the_training_episodes_statistics() {
+        // Episode 0 holds states 0..=3, episode 1 states 10..=12; hold out one of the two.
+        let set = InfoStateDataset::new(episodes(&[3, 2]), 2, 0.5, 1).unwrap();
+        let held_out = usize::from(set.is_validation_episode(1));
+        let set = set.with_state_normalization().unwrap();
+        let stats = set.normalization().unwrap();
+        let (mean, std) = if held_out == 1 {
+            (1.5f32, 1.25f32.sqrt())
+        } else {
+            (11.0, (2.0f32 / 3.0).sqrt())
+        };
+        assert!((stats.mean[0] - mean).abs() < 1e-6 && (stats.std[0] - std).abs() < 1e-6);
+        let batch = set.batch(&set.train()[..1]);
+        let raw = set.trajectories().observations()[set.train()[0].obs_row];
+        assert!((batch.states[0] - (raw - mean) / std).abs() < 1e-6);
+        assert!((batch.targets[0] - (raw + 1.0 - mean) / std).abs() < 1e-6);
+        // Padding stays zero.
+        assert_eq!(batch.targets[1], 0.0);
     }
 }

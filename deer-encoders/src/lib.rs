@@ -12,7 +12,8 @@
 //! [`gru_model`] (the built-in `gru`, on deer-nn's fast path), [`lstm_model`]
 //! (`lstm_seq2seq`) and [`mlp_padded_model`] (`mlp_padded`), both on the autodiff path with
 //! [`autodiff_batch`]'s helpers, [`pretrain`] (`deer pretrain`, for any model), and
-//! [`info_state_dataset`] (the supervised pairs). The networks themselves are in
+//! [`info_state_dataset`] (the supervised pairs, optionally standardised by
+//! [`state_normalization`]). The networks themselves are in
 //! `deer-nn`.
 
 pub mod augmented;
@@ -25,6 +26,7 @@ pub mod online_seq2seq;
 pub mod pretrain;
 pub mod pretrained_encoder;
 pub mod seq2seq_model;
+pub mod state_normalization;
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};
 pub use online_seq2seq::OnlineSeq2SeqSpec;
@@ -32,3 +34,4 @@ pub use pretrained_encoder::{
     GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
 };
 pub use seq2seq_model::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec};
+pub use state_normalization::StateNormalization;

@@ -2,6 +2,10 @@
 //! state after the last action, `h_{d+1}`) and `predicted_state` (DOLPS: the decoder's last
 //! predicted state, `ŝ_{t+d}`).
 //!
+//! A checkpoint pretrained with `normalize_states` standardises each received state with
+//! the statistics in its `model.toml` before the model sees it, and `predicted_state`
+//! returns its prediction in the env's units.
+//!
 //! Both run any [`Seq2SeqModel`] (the checkpoint's `model.toml` names it) and keep the
 //! encoder states of the previous information state: when the new one holds the same
 //! received state and one more action (a constant delay between receptions), the
@@ -14,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::pretrain::{ModelInfo, PretrainSpec};
 use crate::seq2seq_model::{OnlinePrecision, Seq2SeqModel};
+use crate::state_normalization::StateNormalization;
 
 /// Which pretrained seq2seq an encoder uses: a pretraining folder (`checkpoint`), or a
 /// pretraining spec (`[encoder.pretrain]`) whose checkpoint is a cached artifact, pretrained
@@ -164,6 +169,7 @@ struct Cache {
 pub struct Seq2SeqEncoder {
     model: Box<dyn Seq2SeqModel>,
     output: Output,
+    normalization: Option<StateNormalization>,
     cache: Option<Cache>,
 }
 
@@ -191,16 +197,25 @@ impl Seq2SeqEncoder {
                 ctx.max_delay
             )));
         }
-        Ok(Self::new(model, output))
+        Ok(Self::new(model, output).with_normalization(info.normalization))
     }
 
-    /// An encoder over `model`.
+    /// An encoder over `model`, which sees states as they are.
     pub fn new(model: Box<dyn Seq2SeqModel>, output: Output) -> Self {
         Self {
             model,
             output,
+            normalization: None,
             cache: None,
         }
+    }
+
+    /// The encoder with its model's states standardised by `normalization` (the
+    /// statistics the model was pretrained with), or as they are with `None`.
+    pub fn with_normalization(mut self, normalization: Option<StateNormalization>) -> Self {
+        self.normalization = normalization;
+        self.cache = None;
+        self
     }
 
     /// The encoder with its model's online steps at `precision`.
@@ -238,7 +253,14 @@ impl Seq2SeqEncoder {
             Some(cache) if reusable => cache,
             old => {
                 let mut states = old.map(|c| c.states).unwrap_or_default();
-                self.model.start(&info.state, &mut states)?;
+                match &self.normalization {
+                    Some(stats) => {
+                        let mut state = info.state.clone();
+                        stats.normalize(&mut state);
+                        self.model.start(&state, &mut states)?;
+                    }
+                    None => self.model.start(&info.state, &mut states)?,
+                }
                 Cache {
                     state: info.state.clone(),
                     state_time: info.state_time,
@@ -290,7 +312,13 @@ impl Encoder for Seq2SeqEncoder {
         };
         match self.output {
             Output::Representation => Ok(states[states.len().saturating_sub(width)..].to_vec()),
-            Output::PredictedState => self.model.predict_last(states),
+            Output::PredictedState => {
+                let mut predicted = self.model.predict_last(states)?;
+                if let Some(stats) = &self.normalization {
+                    stats.denormalize(&mut predicted);
+                }
+                Ok(predicted)
+            }
         }
     }
 }
@@ -457,5 +485,24 @@ mod tests {
             ..delayed
         };
         assert!(dolps.encode(&wrong).is_err());
+    }
+
+    #[test]
+    fn a_normalised_checkpoint_sees_standardised_states_and_predicts_in_env_units() {
+        let stats = StateNormalization {
+            mean: vec![1.0, -2.0, 0.5],
+            std: vec![2.0, 0.5, 4.0],
+        };
+        let raw = info([0.5, -1.0, 2.0], &[0.1, -0.2, 0.3, 0.4], 3);
+        let mut standardised = raw.clone();
+        stats.normalize(&mut standardised.state);
+        for output in [Output::Representation, Output::PredictedState] {
+            let mut normalised = encoder(output).with_normalization(Some(stats.clone()));
+            let mut expected = encoder(output).encode(&standardised).unwrap();
+            if output == Output::PredictedState {
+                stats.denormalize(&mut expected);
+            }
+            assert_eq!(normalised.encode(&raw).unwrap(), expected, "{output:?}");
+        }
     }
 }

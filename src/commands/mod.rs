@@ -14,6 +14,7 @@ pub mod minari;
 pub mod output;
 pub mod plugin;
 pub mod pretrain;
+pub mod probe;
 pub mod report;
 pub mod resume;
 pub mod run;

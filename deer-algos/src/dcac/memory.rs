@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use deer_core::memory::zeros;
 use deer_core::tensor_file::{self, Column, TensorFile};
 use deer_core::{Error, InfoState, Result};
 use rand::Rng;
@@ -119,20 +120,6 @@ pub struct TrajectoryMemory {
     next: usize,
 }
 
-fn zeroed<T: Clone + Default>(rows: usize, width: usize, what: &str) -> Result<Vec<T>> {
-    let refuse = || {
-        Error::Other(format!(
-            "dcac: a memory of {rows} transitions cannot hold its {what} ({rows} x {width} \
-             values): not enough memory"
-        ))
-    };
-    let len = rows.checked_mul(width).ok_or_else(refuse)?;
-    let mut values = Vec::new();
-    values.try_reserve_exact(len).map_err(|_| refuse())?;
-    values.resize(len, T::default());
-    Ok(values)
-}
-
 impl TrajectoryMemory {
     /// An empty memory of `capacity` transitions of `width`-value inputs with `slots`
     /// action slots.
@@ -144,12 +131,12 @@ impl TrajectoryMemory {
             capacity,
             width,
             slots,
-            inputs: zeroed(capacity, width, "inputs")?,
-            next_inputs: zeroed(capacity, width, "next inputs")?,
-            rewards: zeroed(capacity, 1, "rewards")?,
-            ages: zeroed(capacity, 2, "ages")?,
-            terminated: zeroed(capacity, 1, "flags")?,
-            last: zeroed(capacity, 1, "flags")?,
+            inputs: zeros("dcac: a memory", capacity, width, "inputs")?,
+            next_inputs: zeros("dcac: a memory", capacity, width, "next inputs")?,
+            rewards: zeros("dcac: a memory", capacity, 1, "rewards")?,
+            ages: zeros("dcac: a memory", capacity, 2, "ages")?,
+            terminated: zeros("dcac: a memory", capacity, 1, "flags")?,
+            last: zeros("dcac: a memory", capacity, 1, "flags")?,
             len: 0,
             next: 0,
         })

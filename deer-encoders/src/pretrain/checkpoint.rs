@@ -11,6 +11,7 @@ use deer_core::{Error, Result, bounds, manifest};
 use serde::{Deserialize, Serialize};
 
 use crate::seq2seq_model::{ModelShape, ModelSpec, Seq2SeqModel};
+use crate::state_normalization::StateNormalization;
 
 /// The checkpoint's weights file.
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -29,6 +30,10 @@ pub struct ModelInfo {
     pub max_delay: usize,
     /// The model's spec (its `type`, `gru` when absent, and its fields).
     pub model: ModelSpec,
+    /// The statistics the model's states are standardised with (`normalize_states`);
+    /// absent when it sees the env's states as they are.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normalization: Option<StateNormalization>,
 }
 
 impl ModelInfo {
@@ -50,6 +55,9 @@ impl ModelInfo {
         bounds::size("state_dim", self.state_dim, 1, bounds::MAX_DIM)?;
         bounds::size("action_dim", self.action_dim, 1, bounds::MAX_DIM)?;
         bounds::size("max_delay", self.max_delay, 1, deer_core::delay::MAX_DELAY)?;
+        if let Some(stats) = &self.normalization {
+            stats.validate(self.state_dim)?;
+        }
         bounds::in_table("[model]", self.model.0.validate())
     }
 
@@ -117,6 +125,7 @@ mod tests {
             action_dim: 1,
             max_delay: 2,
             model: ModelSpec(Box::new(GruModelSpec(config))),
+            normalization: None,
         };
         let dir = tempfile::tempdir().unwrap();
         info.save(model.as_ref(), dir.path()).unwrap();

@@ -40,6 +40,13 @@ pub struct PretrainSpec {
     /// The fraction of episodes held out for validation (default 0.1).
     #[serde(default = "default_validation_fraction")]
     pub validation_fraction: f64,
+    /// Standardise the states the model sees and predicts with the training episodes'
+    /// per-dimension mean and standard deviation, stored with the checkpoint and applied by
+    /// the online encoders ([`crate::state_normalization`]). The paper does not normalise
+    /// (default false; measured on HalfCheetah in `results/2026-12-18-state-normalization/`).
+    /// The validation MSE is then in standardised units.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub normalize_states: bool,
     /// The model (`[model]`; `type` names it, the GRU seq2seq `gru` when absent).
     #[serde(default)]
     pub model: ModelSpec,
@@ -306,12 +313,15 @@ impl PretrainSpec {
         dataset_path: &Path,
         progress: bool,
     ) -> Result<PretrainSummary> {
-        let dataset = InfoStateDataset::new(
+        let mut dataset = InfoStateDataset::new(
             data,
             self.max_delay,
             self.validation_fraction,
             deer_core::rng::derive_seed(self.seed, "split"),
         )?;
+        if self.normalize_states {
+            dataset = dataset.with_state_normalization()?;
+        }
         if dataset.train().is_empty() {
             return Err(Error::spec(format!(
                 "{} has no training pair (episodes too short, or all held out)",
@@ -342,6 +352,7 @@ impl PretrainSpec {
             action_dim,
             max_delay: self.max_delay,
             model: self.model.clone(),
+            normalization: dataset.normalization().cloned(),
         };
         info.save(best.as_ref(), dir)?;
         Ok(summary)
