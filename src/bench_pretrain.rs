@@ -94,9 +94,10 @@ pub fn pretrain(repeats: u64, torch_python: &str) -> Result<()> {
         )])?;
     }
     if !crate::nn::HalfMatrix::has_fast_kernel() {
-        crate::cli::print_lines(
-            ["(no AVX-512 here: \"f16\" runs element by element)".to_string()],
-        )?;
+        crate::cli::print_lines([
+            "(neither AVX-512 nor AVX2 with F16C here: \"f16\" runs element by element)"
+                .to_string(),
+        ])?;
     }
     Ok(())
 }

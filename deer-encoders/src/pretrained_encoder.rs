@@ -228,8 +228,9 @@ impl Seq2SeqEncoder {
             .map_err(|e| Error::spec(format!("[encoder] online_weights: {e}")))?;
         if precision == OnlinePrecision::F16 && !deer_nn::HalfMatrix::has_fast_kernel() {
             log::warn!(
-                "online_weights = \"f16\": this processor has no AVX-512, so the \
-                 half-precision product runs element by element, slower than \"f32\""
+                "online_weights = \"f16\": this processor has neither AVX-512 nor AVX2 \
+                 with F16C, so the half-precision product runs element by element, slower \
+                 than \"f32\""
             );
         }
         self.cache = None;

@@ -109,7 +109,8 @@ pub enum OnlinePrecision {
     #[default]
     F32,
     /// The GRU's encoder `W_h` rounded to half precision (`deer_nn::HalfMatrix`): with
-    /// AVX-512, each encoder step reads half the bytes and takes ~60% of the time; the
+    /// AVX-512, or AVX2 with F16C, each encoder step reads half the bytes and takes ~60%
+    /// of the time (`results/2026-12-18-encode-latency-avx2/`); the
     /// representation moves by ~1e-4 (measured under 2e-3 against PyTorch's fixtures).
     F16,
 }

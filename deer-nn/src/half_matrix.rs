@@ -6,9 +6,15 @@
 //! matrix's bytes over the cache's bandwidth (measured here: 786 KB, `K1 = 256`, in
 //! ~10.6 µs, ~74 GB/s, whatever the kernel). Half the bytes make it faster where the
 //! processor converts `f16` to `f32` in hardware while it multiplies: with AVX-512 (16
-//! halves per `vcvtph2ps`) the product takes ~6.5 µs. Elsewhere [`HalfMatrix::row_times`]
-//! converts element by element, correct but several times slower than `f32`:
-//! [`HalfMatrix::has_fast_kernel`] says which.
+//! halves per `vcvtph2ps`, through pulp's safe intrinsics) the product takes ~6.5 µs; with
+//! AVX2, FMA and F16C (8 halves per `vcvtph2ps`), the kernel of [`avx2`] does the same on
+//! 256-bit vectors. Elsewhere [`HalfMatrix::row_times`] converts element by element,
+//! correct but several times slower than `f32`: [`HalfMatrix::has_fast_kernel`] says
+//! which.
+//!
+//! pulp has no F16C wrappers, so [`avx2`]'s kernel is a `#[target_feature]` function
+//! over `std::arch`'s intrinsics (safe inside it); the one `unsafe` is its call, made only
+//! after the three features are detected at run time.
 //!
 //! Rounding each weight to `f16` (11 significant bits) changes it by at most 2⁻¹²
 //! relative, or 2⁻²⁵ absolute below f16's normal range (|w| < 2⁻¹⁴), so a product changes
@@ -84,9 +90,10 @@ impl HalfMatrix {
     }
 
     /// Whether this processor has the hardware conversion that makes
-    /// [`HalfMatrix::row_times`] faster than the `f32` product (AVX-512).
+    /// [`HalfMatrix::row_times`] faster than the `f32` product (AVX-512, or AVX2 with FMA
+    /// and F16C).
     pub fn has_fast_kernel() -> bool {
-        fast::available()
+        fast::available() || avx2::available()
     }
 
     /// `dst = bias + x · M` (`x`: `rows` values, `dst` and `bias`: `cols` values),
@@ -116,17 +123,114 @@ impl HalfMatrix {
             for (s, b) in sums.as_flattened_mut().iter_mut().zip(b) {
                 *s = *b;
             }
-            if !fast::accumulate(&mut sums, x, panels) {
-                for (p, panel) in panels.chunks_exact(self.rows).enumerate() {
-                    for (w, &xk) in panel.iter().zip(x) {
-                        for (s, &h) in sums[p].iter_mut().zip(w) {
-                            *s += xk * f16::from_bits(h).to_f32();
-                        }
-                    }
-                }
+            if !fast::accumulate(&mut sums, x, panels) && !avx2::accumulate(&mut sums, x, panels) {
+                accumulate_portable(&mut sums, x, panels);
             }
             out.copy_from_slice(&sums.as_flattened()[..out.len()]);
         }
+    }
+}
+
+/// `sums[p] += Σ_k x[k] · panel_p[k]`, element by element (no hardware conversion).
+fn accumulate_portable(sums: &mut [[f32; PANEL]; GROUP], x: &[f32], panels: &[[u16; PANEL]]) {
+    for (p, panel) in panels.chunks_exact(x.len().max(1)).enumerate() {
+        for (w, &xk) in panel.iter().zip(x) {
+            for (s, &h) in sums[p].iter_mut().zip(w) {
+                *s += xk * f16::from_bits(h).to_f32();
+            }
+        }
+    }
+}
+
+/// The product's kernel for processors with AVX2, FMA and F16C but no AVX-512 (AMD Zen,
+/// Intel before Skylake-X and its client parts): each 16-column panel row is two 8-half
+/// conversions and two FMAs on 256-bit vectors.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{GROUP, PANEL};
+    use std::arch::x86_64::{__m128i, __m256, _mm256_cvtph_ps, _mm256_fmadd_ps, _mm256_set1_ps};
+
+    /// Whether AVX2, FMA and F16C are all there.
+    pub(super) fn available() -> bool {
+        std::is_x86_feature_detected!("avx2")
+            && std::is_x86_feature_detected!("fma")
+            && std::is_x86_feature_detected!("f16c")
+    }
+
+    /// `sums[p] += Σ_k x[k] · panel_p[k]` for the panels in `panels` (each `x.len()`
+    /// rows) with AVX2, FMA and F16C; `false` (nothing done) without them.
+    pub(super) fn accumulate(
+        sums: &mut [[f32; PANEL]; GROUP],
+        x: &[f32],
+        panels: &[[u16; PANEL]],
+    ) -> bool {
+        if !available() {
+            return false;
+        }
+        // SAFETY: the kernel only needs the features it enables, and `available` has just
+        // detected all three on this processor; it reads and writes through slices only.
+        #[allow(unsafe_code)]
+        unsafe {
+            kernel(sums, x, panels);
+        }
+        true
+    }
+
+    /// A panel row's 16 halves as two vectors of 8 `f32`.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    #[inline]
+    fn widen(w: &[u16; PANEL]) -> [__m256; 2] {
+        let halves: [[u16; 8]; 2] = pulp::cast(*w);
+        let lo: __m128i = pulp::cast(halves[0]);
+        let hi: __m128i = pulp::cast(halves[1]);
+        [_mm256_cvtph_ps(lo), _mm256_cvtph_ps(hi)]
+    }
+
+    #[target_feature(enable = "avx2,fma,f16c")]
+    fn kernel(sums: &mut [[f32; PANEL]; GROUP], x: &[f32], panels: &[[u16; PANEL]]) {
+        let n = x.len();
+        if n > 0 && panels.len() == GROUP * n {
+            // Four panels at once: eight independent FMA chains, each x[k] broadcast once.
+            let (p0, rest) = panels.split_at(n);
+            let (p1, rest) = rest.split_at(n);
+            let (p2, p3) = rest.split_at(n);
+            let mut acc: [[__m256; 2]; GROUP] = sums.map(pulp::cast);
+            for ((((w0, w1), w2), w3), &xk) in p0.iter().zip(p1).zip(p2).zip(p3).zip(x) {
+                let xv = _mm256_set1_ps(xk);
+                for (a, w) in acc.iter_mut().zip([w0, w1, w2, w3]) {
+                    let [lo, hi] = widen(w);
+                    a[0] = _mm256_fmadd_ps(xv, lo, a[0]);
+                    a[1] = _mm256_fmadd_ps(xv, hi, a[1]);
+                }
+            }
+            *sums = acc.map(pulp::cast);
+        } else {
+            for (s, panel) in sums.iter_mut().zip(panels.chunks_exact(n.max(1))) {
+                let mut acc: [__m256; 2] = pulp::cast(*s);
+                for (w, &xk) in panel.iter().zip(x) {
+                    let xv = _mm256_set1_ps(xk);
+                    let [lo, hi] = widen(w);
+                    acc[0] = _mm256_fmadd_ps(xv, lo, acc[0]);
+                    acc[1] = _mm256_fmadd_ps(xv, hi, acc[1]);
+                }
+                *s = pulp::cast(acc);
+            }
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod avx2 {
+    use super::{GROUP, PANEL};
+
+    /// No AVX2 off x86_64.
+    pub(super) fn available() -> bool {
+        false
+    }
+
+    /// Nothing done: the element-wise loop runs.
+    pub(super) fn accumulate(_: &mut [[f32; PANEL]; GROUP], _: &[f32], _: &[[u16; PANEL]]) -> bool {
+        false
     }
 }
 
@@ -311,6 +415,38 @@ mod tests {
                     dst[j],
                     expected[j]
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn the_hardware_kernels_agree_with_the_element_wise_loop() {
+        for (rows, cols) in [(256, 768), (7, 33), (3, 80)] {
+            let m = HalfMatrix::new("w", &sample(rows * cols, 0.06), rows, cols).unwrap();
+            let x = sample(rows, 1.0);
+            let group = GROUP * rows;
+            for panels in m.panels.chunks(group) {
+                let mut portable = [[0.25f32; PANEL]; GROUP];
+                let (mut wide, mut narrow) = (portable, portable);
+                accumulate_portable(&mut portable, &x, panels);
+                let ran = [
+                    fast::accumulate(&mut wide, &x, panels),
+                    avx2::accumulate(&mut narrow, &x, panels),
+                ];
+                for (kernel, (ran, sums)) in ["avx512", "avx2"]
+                    .iter()
+                    .zip(ran.iter().zip([wide, narrow]))
+                {
+                    if !ran {
+                        continue;
+                    }
+                    for (a, b) in sums.as_flattened().iter().zip(portable.as_flattened()) {
+                        assert!(
+                            (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                            "{kernel} {rows}×{cols}: {a} vs {b}"
+                        );
+                    }
+                }
             }
         }
     }
