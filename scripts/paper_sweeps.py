@@ -67,8 +67,10 @@ episodes = 5
 
 
 def pretrain(hidden=256):
+    # To convergence: epochs of 1000 batches until 3 bring no lower validation MSE (50 at
+    # most); the paper gives no epoch count. No normalize_states, as the paper.
     return ("{ seed = 0, max_delay = 8, model = { hidden = " + str(hidden) + ", embedding = 64 }, "
-            "train = { epochs = 10, batches_per_epoch = 1000, batch_size = 256, patience = 3, "
+            "train = { epochs = 50, batches_per_epoch = 1000, batch_size = 256, patience = 3, "
             "validation_pairs = 10000 } }")
 
 
