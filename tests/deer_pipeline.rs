@@ -266,7 +266,10 @@ fn a_normalised_pretraining_keeps_its_statistics_and_probe_scores_each_represent
     assert!(text.contains("the 2 episodes"), "{text}");
     assert!(text.contains("states normalised"), "{text}");
     let r2 = |label: &str| -> Vec<f64> {
-        let line = text.lines().find(|l| l.starts_with(label)).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(label) && l[label.len()..].starts_with(' '))
+            .unwrap();
         line[label.len()..]
             .split_whitespace()
             .skip(1)
@@ -276,8 +279,10 @@ fn a_normalised_pretraining_keeps_its_statistics_and_probe_scores_each_represent
     for label in [
         "gru_seq2seq (DEER)",
         "predicted_state (DOLPS)",
+        "predicted_state (DOLPS), as is",
         "augmented (SACAS)",
         "received state",
+        "received state, as is",
     ] {
         let scores = r2(label);
         assert_eq!(scores.len(), 4, "{label}: d=1..3 and the mean:\n{text}");
@@ -287,6 +292,9 @@ fn a_normalised_pretraining_keeps_its_statistics_and_probe_scores_each_represent
     // the augmented state holds the received state and the actions, so it is no worse.
     let (received, augmented) = (r2("received state"), r2("augmented (SACAS)"));
     assert!(received[0] > 0.8, "{received:?}");
+    // A regression from s_t can take s_t itself, so it scores no worse than s_t as is.
+    let as_is = r2("received state, as is");
+    assert!(received[0] >= as_is[0] - 0.02, "{received:?} vs {as_is:?}");
     assert!(
         augmented[0] >= received[0] - 0.02,
         "{augmented:?} vs {received:?}"
@@ -296,7 +304,8 @@ fn a_normalised_pretraining_keeps_its_statistics_and_probe_scores_each_represent
         csv.starts_with("representation,dim,delay,state_dim,r2\n"),
         "{csv}"
     );
-    assert_eq!(csv.lines().count(), 1 + 4 * 3 * (1 + 3));
+    assert_eq!(csv.lines().count(), 1 + 6 * 3 * (1 + 3));
+    assert!(csv.contains("\n\"received state, as is\",3,1,,"), "{csv}");
     // An encoder without a pretraining needs --dataset to be probed.
     std::fs::write(
         dir.path().join("run.toml"),

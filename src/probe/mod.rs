@@ -5,7 +5,9 @@
 //! the true current state `s_{t+d}` is fitted on half of the held-out episodes and scored
 //! (R², per state dimension and their mean) on the other half. A representation that
 //! carries what the agent needs scores near 1 at every delay; the received state alone
-//! (`s_t`, linearly) is the floor, and the augmented state is what SACAS sees.
+//! (`s_t`, linearly) is the floor, and the augmented state is what SACAS sees. A
+//! representation that is itself an estimate of the current state (DOLPS's prediction,
+//! the received state) is also scored as it is (`…, as is`: R² with no regression).
 //!
 //! The held-out episodes are those a pretraining held out for validation (the seq2seq
 //! never trained on them), or every episode of `--dataset` for an encoder without one.
@@ -30,6 +32,9 @@ pub struct Representation {
     /// What it is, e.g. `gru_seq2seq (DEER)`.
     pub label: String,
     encoder: Box<dyn Encoder>,
+    /// Whether it is itself an estimate of the current state (DOLPS's prediction, the
+    /// received state): then it is also scored as it is, with no regression.
+    estimates_the_state: bool,
 }
 
 /// What to probe: the representations, the data and which of its episodes are held out.
@@ -131,6 +136,7 @@ impl Probe {
         let mut representations = vec![Representation {
             label: spec.encoder.label(),
             encoder: spec.encoder.build(&ctx)?,
+            estimates_the_state: false,
         }];
         representations.extend(Self::references(&ctx)?);
         Ok(Self {
@@ -148,10 +154,12 @@ impl Probe {
             Representation {
                 label: "augmented (SACAS)".into(),
                 encoder: builtin("augmented")?.build(ctx)?,
+                estimates_the_state: false,
             },
             Representation {
                 label: "received state".into(),
                 encoder: builtin("identity")?.build(ctx)?,
+                estimates_the_state: true,
             },
         ])
     }
@@ -175,6 +183,7 @@ impl Probe {
             representations.push(Representation {
                 label: seq2seq_label(output).into(),
                 encoder: Box::new(Seq2SeqEncoder::load(dir, &ctx, output)?),
+                estimates_the_state: output == Output::PredictedState,
             });
         }
         representations.extend(Self::references(&ctx)?);
@@ -295,29 +304,34 @@ impl Probe {
                 targets[delay - 1][half].extend(&observations[current * s..(current + 1) * s]);
             }
         }
-        let mut r2 = Vec::with_capacity(r);
+        let (mut r2, mut rows) = (Vec::with_capacity(r), Vec::with_capacity(r));
         for (j, rep) in self.representations.iter().enumerate() {
             let dim = rep.encoder.dim();
             let mut by_delay = Vec::with_capacity(d);
+            let mut as_is = Vec::with_capacity(d);
             for delay in 0..d {
                 let [fit_x, score_x] = &features[j][delay];
                 let [fit_y, score_y] = &targets[delay];
                 if fit_y.len() < 2 * s || score_y.is_empty() {
                     by_delay.push(vec![f64::NAN; s]);
+                    as_is.push(vec![f64::NAN; s]);
                     continue;
                 }
                 let model = Ridge::fit(fit_x, fit_y, dim, s, lambda)?;
                 by_delay.push(r2_per_dim(&model.predict(score_x), score_y, s));
+                let itself: Vec<f64> = score_x.iter().map(|&v| f64::from(v)).collect();
+                as_is.push(r2_per_dim(&itself, score_y, s));
             }
+            rows.push((rep.label.clone(), dim));
             r2.push(by_delay);
+            if rep.estimates_the_state && dim == s {
+                rows.push((format!("{}, as is", rep.label), dim));
+                r2.push(as_is);
+            }
         }
         let per_delay = |half: usize| targets.first().map_or(0, |t| t[half].len() / s.max(1));
         Ok(ProbeScores {
-            rows: self
-                .representations
-                .iter()
-                .map(|rep| (rep.label.clone(), rep.encoder.dim()))
-                .collect(),
+            rows,
             r2,
             fitted: per_delay(0),
             scored: per_delay(1),
@@ -452,6 +466,8 @@ impl ProbeScores {
     pub fn csv(&self) -> String {
         let mut out = String::from("representation,dim,delay,state_dim,r2\n");
         for (j, (label, dim)) in self.rows.iter().enumerate() {
+            // Quoted: a label may hold a comma (`…, as is`).
+            let label = format!("\"{}\"", label.replace('"', "\"\""));
             for (d, values) in self.r2[j].iter().enumerate() {
                 out.push_str(&format!(
                     "{label},{dim},{},,{}\n",
