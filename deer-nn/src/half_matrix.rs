@@ -7,12 +7,12 @@
 //! ~10.6 µs, ~74 GB/s, whatever the kernel). Half the bytes make it faster where the
 //! processor converts `f16` to `f32` in hardware while it multiplies: with AVX-512 (16
 //! halves per `vcvtph2ps`, through pulp's safe intrinsics) the product takes ~6.5 µs; with
-//! AVX2, FMA and F16C (8 halves per `vcvtph2ps`), the kernel of [`avx2`] does the same on
+//! AVX2, FMA and F16C (8 halves per `vcvtph2ps`), the module's `avx2` kernel does the same on
 //! 256-bit vectors. Elsewhere [`HalfMatrix::row_times`] converts element by element,
 //! correct but several times slower than `f32`: [`HalfMatrix::has_fast_kernel`] says
 //! which.
 //!
-//! pulp has no F16C wrappers, so [`avx2`]'s kernel is a `#[target_feature]` function
+//! pulp has no F16C wrappers, so that kernel is a `#[target_feature]` function
 //! over `std::arch`'s intrinsics (safe inside it); the one `unsafe` is its call, made only
 //! after the three features are detected at run time.
 //!
