@@ -85,12 +85,13 @@ pub fn pretrain(repeats: u64, torch_python: &str) -> Result<()> {
         }
     }
     let medians = encode_micros(s, repeats.max(200), &mut encoders)?;
-    for (label, (incremental, fresh)) in labels.iter().zip(medians) {
+    for (label, m) in labels.iter().zip(medians) {
         crate::cli::print_lines([format!(
             "DEER's encoder over {label}, one info state at D = {} (1 thread, median): \
-             {incremental:.1} µs when it grew by one action (cached), {fresh:.1} µs for a \
-             newly received state",
-            s.max_delay
+             {:.1} µs when it grew by one action (cached), {:.1} µs for a newly received \
+             state (the next step of a stream: one new action), {:.1} µs when all D actions \
+             are new",
+            s.max_delay, m.one_more_action, m.newly_received_state, m.all_actions_new
         )])?;
     }
     if !crate::nn::HalfMatrix::has_fast_kernel() {

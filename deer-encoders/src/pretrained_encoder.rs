@@ -428,11 +428,7 @@ mod tests {
             let exact = full.encode(&i).unwrap();
             let worst = ours.iter().zip(&exact).map(|(a, b)| (a - b).abs());
             assert!(worst.fold(0.0f32, f32::max) < 1e-3, "z = {z}");
-            assert_eq!(
-                ours != exact,
-                z > 0,
-                "z = {z}: the copy runs only on actions"
-            );
+            assert_ne!(ours, exact, "z = {z}: the copies run on the state too");
             // Cached and fresh agree at half precision too.
             assert_eq!(ours, half_encoder(net()).encode(&i).unwrap(), "z = {z}");
         }

@@ -108,10 +108,11 @@ pub enum OnlinePrecision {
     /// The trained weights as they are.
     #[default]
     F32,
-    /// The GRU's encoder `W_h` rounded to half precision (`deer_nn::HalfMatrix`): with
-    /// AVX-512, or AVX2 with F16C, each encoder step reads half the bytes and takes ~60%
-    /// of the time (`results/2026-12-18-encode-latency-avx2/`); the
-    /// representation moves by ~1e-4 (measured under 2e-3 against PyTorch's fixtures).
+    /// The GRU's encoder `W_i` and `W_h` rounded to half precision (`deer_nn::HalfMatrix`):
+    /// with AVX-512, or AVX2 with F16C, each encoder step reads half the bytes and takes
+    /// about half the time (`results/2026-12-18-encode-latency-avx2/`,
+    /// `results/2026-12-18-encode-latency-stream/`); the representation moves by ~1e-4
+    /// (measured under 2e-3 against PyTorch's fixtures).
     F16,
 }
 

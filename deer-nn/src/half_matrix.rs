@@ -1,6 +1,6 @@
 //! [`HalfMatrix`]: a read-only copy of an `f32` matrix in IEEE half precision (`f16`),
-//! for the one product that bounds the online encoder's latency, `W_h h`, a single row
-//! times a matrix that does not fit in L1.
+//! for the products that bound the online encoder's latency, `W_h h` and `W_i x`, a
+//! single row times a matrix that does not fit in L1.
 //!
 //! That product streams the whole matrix from L2 once per GRU step, so its time is the
 //! matrix's bytes over the cache's bandwidth (measured here: 786 KB, `K1 = 256`, in

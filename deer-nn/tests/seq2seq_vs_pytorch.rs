@@ -206,8 +206,8 @@ fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, fe
     }
 }
 
-/// The online steps on the half-precision copy of `W_h` stay within 2e-3 of the `f32`
-/// states (`full`), and differ from them (the copy is what ran).
+/// The online steps on the half-precision copies of `W_i` and `W_h` stay within 2e-3 of
+/// the `f32` states (`full`), and differ from them (the copies are what ran).
 fn check_half_precision(
     case: &str,
     row: usize,
@@ -230,17 +230,10 @@ fn check_half_precision(
         worst <= 2e-3,
         "{case}: row {row}'s half-precision states are {worst} from f32's"
     );
-    if actions.is_empty() {
-        assert_eq!(
-            states, full,
-            "{case}: row {row}: no action, no hidden product"
-        );
-    } else {
-        assert!(
-            worst > 0.0,
-            "{case}: row {row}: the half-precision copy did not run"
-        );
-    }
+    assert!(
+        worst > 0.0,
+        "{case}: row {row}: the half-precision copies did not run"
+    );
 }
 
 #[test]

@@ -151,17 +151,29 @@ pub fn gru_encoders(
         .collect()
 }
 
+/// The three information states [`encode_micros`] times, each one's median microseconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EncodeMicros {
+    /// The info state of the previous call plus one action: one encoder step from the
+    /// cached states.
+    pub one_more_action: f64,
+    /// The next step of a delayed env's stream at constant delay `D`: a newly received
+    /// state, its `D` actions those of the info state before (the oldest gone) and one new.
+    pub newly_received_state: f64,
+    /// A newly received state whose `D` actions were never seen (the worst case; a stream
+    /// adds at most one new action per step).
+    pub all_actions_new: f64,
+}
+
 /// Median microseconds of one `encode` by each of `encoders` (DEER's online encoder over
 /// any model, of `shapes`' state and action sizes) at delay `shapes.max_delay` on a
-/// one-thread pool: `(incremental, fresh)`, where incremental is the info state of the
-/// previous call plus one action (one encoder step from the cached states) and fresh is a
-/// newly received state with all `D` actions. Each encoder is timed `repeats` times, the
-/// encoders taking turns in blocks.
+/// one-thread pool, for the three info states of [`EncodeMicros`]. Each encoder is timed
+/// `repeats` times, the encoders taking turns in blocks.
 pub fn encode_micros(
     shapes: PretrainShapes,
     repeats: usize,
     encoders: &mut [Seq2SeqEncoder],
-) -> Result<Vec<(f64, f64)>> {
+) -> Result<Vec<EncodeMicros>> {
     if encoders.is_empty() {
         return Ok(Vec::new());
     }
@@ -184,11 +196,16 @@ pub fn encode_micros(
                 .copied()
                 .ok_or_else(|| Error::spec("encode bench: repeats must be at least 1"))
         };
+        let timed = |encoder: &mut Seq2SeqEncoder, info: &InfoState| -> Result<f64> {
+            let start = Instant::now();
+            encoder.encode(info)?;
+            Ok(start.elapsed().as_secs_f64() * 1e6)
+        };
         let repeats = repeats.max(1);
-        let mut times = vec![(Vec::new(), Vec::new()); encoders.len()];
+        let mut times = vec![[Vec::new(), Vec::new(), Vec::new()]; encoders.len()];
         let mut t = 0u64;
-        while times[0].0.len() < repeats {
-            for (encoder, (incremental, fresh)) in encoders.iter_mut().zip(&mut times) {
+        while times[0][0].len() < repeats {
+            for (encoder, [grown, received, new]) in encoders.iter_mut().zip(&mut times) {
                 // Three untimed rounds first: the weights into the cache.
                 for r in 0..ENCODE_BLOCK + 3 {
                     let (state, actions) = (uniform(shapes.state), uniform(d * a));
@@ -196,24 +213,31 @@ pub fn encode_micros(
                     // Warm the cache at delay D - 1, then time the step that adds the
                     // D-th action.
                     encoder.encode(&info(t, actions[..(d - 1) * a].to_vec(), state.clone()))?;
-                    let grown = info(t, actions.clone(), state);
-                    let start = Instant::now();
-                    encoder.encode(&grown)?;
-                    let one = start.elapsed().as_secs_f64() * 1e6;
-                    let other = info(t + 1, actions, uniform(shapes.state));
-                    let start = Instant::now();
-                    encoder.encode(&other)?;
-                    let all = start.elapsed().as_secs_f64() * 1e6;
-                    if r >= 3 && incremental.len() < repeats {
-                        incremental.push(one);
-                        fresh.push(all);
+                    let one = timed(encoder, &info(t, actions.clone(), state))?;
+                    // One step on: the state of time t + 1 arrives, and the action of
+                    // time t + D is sent.
+                    let mut slid = actions[a..].to_vec();
+                    slid.extend(uniform(a));
+                    let next = timed(encoder, &info(t + 1, slid, uniform(shapes.state)))?;
+                    let unseen = info(t + 2, uniform(d * a), uniform(shapes.state));
+                    let worst = timed(encoder, &unseen)?;
+                    if r >= 3 && grown.len() < repeats {
+                        grown.push(one);
+                        received.push(next);
+                        new.push(worst);
                     }
                 }
             }
         }
         times
             .into_iter()
-            .map(|(incremental, fresh)| Ok((median(incremental)?, median(fresh)?)))
+            .map(|[grown, received, new]| {
+                Ok(EncodeMicros {
+                    one_more_action: median(grown)?,
+                    newly_received_state: median(received)?,
+                    all_actions_new: median(new)?,
+                })
+            })
             .collect()
     })
 }

@@ -107,7 +107,7 @@ impl GruModel {
     /// Makes the half-precision copy of the weights when `precision` asks for one and it
     /// is missing (first use, or the weights changed since).
     fn refresh_online_copy(&mut self) -> Result<()> {
-        if self.precision == OnlinePrecision::F16 && !self.scratch.is_half_precision() {
+        if self.precision == OnlinePrecision::F16 && !self.scratch.is_half_precision(&self.net) {
             self.scratch.use_half_precision(&self.net)?;
         }
         Ok(())

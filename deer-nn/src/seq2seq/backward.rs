@@ -36,7 +36,7 @@ impl Seq2Seq {
     ) {
         assert_eq!(
             grads.len(),
-            self.params.len(),
+            self.params().len(),
             "Seq2Seq: gradient buffer size"
         );
         grads.fill(0.0);

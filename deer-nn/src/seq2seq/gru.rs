@@ -75,13 +75,17 @@ pub(super) fn gru_forward(
                 let z_out = &mut gates.z[at..at + w];
                 let n_out = &mut gates.n[at..at + w];
                 let ghn_out = &mut gates.ghn[at..at + w];
+                // Two passes, r and z first: each pass's iterations are independent and
+                // its chain of dependent operations short, so the processor overlaps
+                // several iterations (one pass with n waiting on r ran at a third of the
+                // speed, bound by that chain's latency). Each value's arithmetic is the same.
+                for ((r, z), k) in r_out.iter_mut().zip(z_out.iter_mut()).zip(0..w) {
+                    *r = sigmoid(gi_r[k] + gh_r[k]);
+                    *z = sigmoid(gi_z[k] + gh_z[k]);
+                }
                 for k in 0..w {
-                    let r = sigmoid(gi_r[k] + gh_r[k]);
-                    let z = sigmoid(gi_z[k] + gh_z[k]);
-                    let n = tanh(gi_n[k] + r * gh_n[k]);
-                    out[k] = n + z * (h[k] - n);
-                    r_out[k] = r;
-                    z_out[k] = z;
+                    let n = tanh(gi_n[k] + r_out[k] * gh_n[k]);
+                    out[k] = n + z_out[k] * (h[k] - n);
                     n_out[k] = n;
                     ghn_out[k] = gh_n[k];
                 }

@@ -47,6 +47,7 @@ pub mod gru;
 pub mod input;
 pub mod network;
 pub mod online;
+mod projection_memo;
 mod rows;
 
 pub use batch::Seq2SeqBatch;

@@ -6,6 +6,7 @@
 //! methods of it in files of their own.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use deer_core::Result;
 use rand::Rng;
@@ -69,7 +70,7 @@ pub(super) struct Span {
 }
 
 /// The network as one flat parameter vector, with its sizes.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Seq2Seq {
     pub(super) state_dim: usize,
     pub(super) action_dim: usize,
@@ -77,7 +78,36 @@ pub struct Seq2Seq {
     pub(super) embedding: usize,
     pub(super) attention: Attention,
     pub(super) activation: EmbeddingActivation,
-    pub(super) params: Vec<f32>,
+    params: Vec<f32>,
+    /// See [`Seq2Seq::weights_version`].
+    weights_version: u64,
+}
+
+/// Equal sizes, choices and parameters (the weights' versions aside).
+impl PartialEq for Seq2Seq {
+    fn eq(&self, other: &Self) -> bool {
+        (
+            self.state_dim,
+            self.action_dim,
+            self.hidden,
+            self.embedding,
+            self.attention,
+            self.activation,
+        ) == (
+            other.state_dim,
+            other.action_dim,
+            other.hidden,
+            other.embedding,
+            other.attention,
+            other.activation,
+        ) && self.params == other.params
+    }
+}
+
+/// A weights version no network has had yet in this process.
+fn new_weights_version() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 impl Layer {
@@ -108,7 +138,8 @@ impl Seq2Seq {
             } else {
                 linear_bound(s.fan_in)
             };
-            let (weight, bias) = net.params[s.weight..s.end].split_at_mut(s.fan_in * s.fan_out);
+            let (weight, bias) =
+                net.params_mut()[s.weight..s.end].split_at_mut(s.fan_in * s.fan_out);
             fill_uniform(weight, bias, bound, rng);
         }
         net
@@ -144,6 +175,7 @@ impl Seq2Seq {
             attention: config.attention,
             activation: config.embedding_activation,
             params: Vec::new(),
+            weights_version: new_weights_version(),
         }
     }
 
@@ -200,6 +232,7 @@ impl Seq2Seq {
             read_linear(layer.name(), weight, bias, s.fan_in, read)?;
         }
         self.params = params;
+        self.weights_version = new_weights_version();
         Ok(())
     }
 
@@ -272,9 +305,20 @@ impl Seq2Seq {
         &self.params
     }
 
-    /// All parameters, flat, mutably.
+    /// All parameters, flat, mutably (the weights take a new
+    /// [`Seq2Seq::weights_version`]).
     pub fn params_mut(&mut self) -> &mut [f32] {
+        self.weights_version = new_weights_version();
         &mut self.params
+    }
+
+    /// An id of the current weights, for what is derived from them and kept (the online
+    /// step's half-precision copy and its projections of recent actions): equal versions
+    /// mean equal weights. A clone keeps its original's version; every change of the
+    /// weights ([`Seq2Seq::params_mut`], [`Seq2Seq::set_named`], [`Seq2Seq::load`]) takes
+    /// one no network of this process has had.
+    pub fn weights_version(&self) -> u64 {
+        self.weights_version
     }
 
     /// `out = x W + b` (then the embedding activation when `embed`), for `rows` rows.

@@ -4,8 +4,16 @@
 //! pass's own ([`Seq2Seq::forward`]'s encoder steps, for one row), and the prediction is
 //! its decoder.
 //!
-//! Opt-in, [`OnlineScratch::use_half_precision`] runs the encoder's hidden product, the
-//! step's one read of a matrix beyond L1, on a half-precision copy ([`HalfMatrix`]).
+//! Each action's input projection is kept for the next information states
+//! (`projection_memo.rs`): in a delayed env's stream they hold the same actions, one
+//! new, so a newly received state costs one projection and its GRU steps. Opt-in,
+//! [`OnlineScratch::use_half_precision`] runs the encoder GRU's two products, `W_i x` and
+//! `W_h h` (the step's reads of matrices beyond L1), on half-precision copies
+//! ([`HalfMatrix`]): half the bytes, so both fit in L2 together.
+//!
+//! What the scratch keeps is tied to the weights it came from
+//! ([`Seq2Seq::weights_version`]): after the weights change, the memo starts empty and
+//! half-precision copies of the old weights are not used.
 
 use deer_core::Result;
 
@@ -13,8 +21,29 @@ use super::StepMajorBatch;
 use super::forward::EncoderScratch;
 use super::gru::{Gates, gru_forward};
 use super::network::Layer;
+use super::projection_memo::ProjectionMemo;
 use super::{Seq2Seq, Seq2SeqBatch, Seq2SeqTape};
 use crate::HalfMatrix;
+
+/// Half-precision copies of the encoder GRU's weights, and the version of the weights
+/// they were made from.
+#[derive(Clone, Debug)]
+struct HalfCopies {
+    weights_version: u64,
+    /// `W_i`, `[K2, 3·K1]`.
+    input: HalfMatrix,
+    /// `W_h`, `[K1, 3·K1]`.
+    hidden: HalfMatrix,
+}
+
+impl HalfCopies {
+    /// The copies in `copies` when they were made from `net`'s current weights.
+    fn of<'a>(copies: &'a Option<HalfCopies>, net: &Seq2Seq) -> Option<&'a HalfCopies> {
+        copies
+            .as_ref()
+            .filter(|c| c.weights_version == net.weights_version())
+    }
+}
 
 /// The buffers of the online steps, reused from one information state to the next.
 #[derive(Clone, Debug, Default)]
@@ -25,37 +54,47 @@ pub struct OnlineScratch {
     zeros: Vec<f32>,
     gates: Gates,
     tape: Seq2SeqTape,
-    /// The encoder's `W_h` in half precision, when the online steps use it.
-    hidden_f16: Option<HalfMatrix>,
+    /// When the online steps run at half precision.
+    half: Option<HalfCopies>,
+    projections: ProjectionMemo,
 }
 
 impl OnlineScratch {
-    /// From now on, [`Seq2Seq::push_actions`] computes `W_h h` with a half-precision copy
-    /// of `net`'s encoder `W_h`, made now (call again after the weights change): faster
-    /// where [`HalfMatrix::has_fast_kernel`], each hidden product off by at most
-    /// [`HalfMatrix`]'s bound (about 2⁻¹² of `Σ|h_k w_kj|`).
+    /// From now on, [`Seq2Seq::start`] and [`Seq2Seq::push_actions`] compute the encoder
+    /// GRU's `W_i x` and `W_h h` with half-precision copies of `net`'s weights, made now
+    /// (call again after the weights change; until then the `f32` weights are used):
+    /// faster where [`HalfMatrix::has_fast_kernel`], each product off by at most
+    /// [`HalfMatrix`]'s bound (about 2⁻¹² of `Σ|x_k w_kj|`).
     ///
     /// # Errors
     /// If a weight is beyond half precision's range.
     pub fn use_half_precision(&mut self, net: &Seq2Seq) -> Result<()> {
-        let span = net.span(Layer::EncoderHidden);
-        self.hidden_f16 = Some(HalfMatrix::new(
-            "encoder_gru.hidden weight",
-            &net.params()[span.weight..span.bias],
-            span.fan_in,
-            span.fan_out,
-        )?);
+        let copy = |layer: Layer, what: &str| {
+            let span = net.span(layer);
+            HalfMatrix::new(
+                what,
+                &net.params()[span.weight..span.bias],
+                span.fan_in,
+                span.fan_out,
+            )
+        };
+        self.half = Some(HalfCopies {
+            weights_version: net.weights_version(),
+            input: copy(Layer::EncoderInput, "encoder_gru.input weight")?,
+            hidden: copy(Layer::EncoderHidden, "encoder_gru.hidden weight")?,
+        });
         Ok(())
     }
 
     /// Back to the network's own `f32` weights.
     pub fn use_full_precision(&mut self) {
-        self.hidden_f16 = None;
+        self.half = None;
     }
 
-    /// Whether the online steps use a half-precision copy.
-    pub fn is_half_precision(&self) -> bool {
-        self.hidden_f16.is_some()
+    /// Whether the online steps on `net` use half-precision copies (made from `net`'s
+    /// current weights).
+    pub fn is_half_precision(&self, net: &Seq2Seq) -> bool {
+        HalfCopies::of(&self.half, net).is_some()
     }
 
     fn fit(&mut self, net: &Seq2Seq) {
@@ -91,12 +130,32 @@ impl Seq2Seq {
         scratch.fit(self);
         states.clear();
         states.resize(self.hidden, 0.0);
-        self.encoder_first(state, 1, states, scratch.encoder());
+        match HalfCopies::of(&scratch.half, self) {
+            Some(half) => {
+                // encoder_first's arithmetic, with W_i's copy.
+                self.affine(Layer::StateEmbedding, state, 1, &mut scratch.e, true);
+                let b_ih = self.bias(Layer::EncoderInput);
+                half.input.row_times(&mut scratch.gi, &scratch.e, b_ih);
+                scratch.gh.copy_from_slice(self.bias(Layer::EncoderHidden));
+                let h = self.hidden;
+                gru_forward(
+                    &scratch.gi,
+                    &scratch.gh,
+                    &scratch.zeros,
+                    states,
+                    &mut scratch.gates,
+                    0,
+                    h,
+                );
+            }
+            None => self.encoder_first(state, 1, states, scratch.encoder()),
+        }
     }
 
     /// Appends `h_{i+1} = GRU_en(MLP_A(a_i), h_i)` to `states` (`h_1 .. h_i`, `[i, K1]`)
-    /// for each action of `actions` (`[count, A]`), their input projections made in one
-    /// product.
+    /// for each action of `actions` (`[count, A]`), each projection kept from an earlier
+    /// call when that action was pushed since (bit for bit the same values), else made now,
+    /// one action at a time, so an encoding never depends on what was pushed before.
     ///
     /// # Panics
     /// If `states` holds no state or `actions` is not a whole number of
@@ -117,20 +176,36 @@ impl Seq2Seq {
         );
         let count = actions.len() / a;
         scratch.fit(self);
-        scratch.e.resize(count * e, 0.0);
-        scratch.gi.resize(count * 3 * h, 0.0);
-        self.project_actions(actions, count, &mut scratch.e, &mut scratch.gi);
+        let half = HalfCopies::of(&scratch.half, self);
+        scratch
+            .projections
+            .prepare(self.weights_version(), half.is_some(), a, 3 * h, count);
         states.resize(n + count * h, 0.0);
         let b_hh = self.bias(Layer::EncoderHidden);
-        for i in 0..count {
+        for (i, action) in actions.chunks_exact(a).enumerate() {
+            let slot = match scratch.projections.find(action) {
+                Some(slot) => slot,
+                None => {
+                    match half {
+                        Some(half) => {
+                            let e = &mut scratch.e[..e];
+                            self.affine(Layer::ActionEmbedding, action, 1, e, true);
+                            let b_ih = self.bias(Layer::EncoderInput);
+                            half.input.row_times(&mut scratch.gi, e, b_ih);
+                        }
+                        None => {
+                            self.project_actions(action, 1, &mut scratch.e[..e], &mut scratch.gi);
+                        }
+                    }
+                    scratch.projections.insert(action, &scratch.gi)
+                }
+            };
+            let gi = scratch.projections.row(slot);
             let (done, rest) = states.split_at_mut(n + i * h);
-            let (gi, prev) = (
-                &scratch.gi[i * 3 * h..(i + 1) * 3 * h],
-                &done[n + i * h - h..],
-            );
-            match &scratch.hidden_f16 {
-                Some(w_hh) => {
-                    w_hh.row_times(&mut scratch.gh, prev, b_hh);
+            let prev = &done[n + i * h - h..];
+            match half {
+                Some(half) => {
+                    half.hidden.row_times(&mut scratch.gh, prev, b_hh);
                     gru_forward(
                         gi,
                         &scratch.gh,
@@ -141,7 +216,7 @@ impl Seq2Seq {
                         h,
                     );
                 }
-                None => self.encoder_step_projected(
+                _ => self.encoder_step_projected(
                     gi,
                     prev,
                     1,
@@ -181,5 +256,62 @@ impl Seq2Seq {
             .extend_from_slice(&states[..(z + 1) * self.hidden]);
         self.decode(&input, tape);
         tape.predictions[(z - 1) * s..z * s].to_vec()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use rand::SeedableRng;
+
+    use super::*;
+    use crate::seq2seq::Seq2SeqConfig;
+
+    fn encode(net: &Seq2Seq, actions: &[f32], scratch: &mut OnlineScratch) -> Vec<f32> {
+        let mut states = Vec::new();
+        net.start(&[0.5, -1.0, 2.0], &mut states, scratch);
+        net.push_actions(actions, &mut states, scratch);
+        states
+    }
+
+    #[test]
+    fn kept_projections_and_copies_follow_the_weights() {
+        let config = Seq2SeqConfig {
+            hidden: 6,
+            embedding: 4,
+            ..Seq2SeqConfig::default()
+        };
+        let mut net = config.init(3, 2, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
+        let actions = [0.1, -0.2, 0.3, 0.4, -0.5, 0.6];
+        for half in [false, true] {
+            let mut scratch = OnlineScratch::default();
+            if half {
+                scratch.use_half_precision(&net).unwrap();
+            }
+            let first = encode(&net, &actions, &mut scratch);
+            // The same actions again, their projections kept: the same states.
+            assert_eq!(encode(&net, &actions, &mut scratch), first);
+            // Other weights: neither the kept projections nor the old copies are used.
+            for w in net.params_mut() {
+                *w *= 0.5;
+            }
+            assert!(!scratch.is_half_precision(&net));
+            let changed = encode(&net, &actions, &mut scratch);
+            assert_eq!(
+                changed,
+                encode(&net, &actions, &mut OnlineScratch::default())
+            );
+            assert_ne!(changed, first);
+            if half {
+                scratch.use_half_precision(&net).unwrap();
+                let mut fresh = OnlineScratch::default();
+                fresh.use_half_precision(&net).unwrap();
+                assert_eq!(
+                    encode(&net, &actions, &mut scratch),
+                    encode(&net, &actions, &mut fresh)
+                );
+            }
+        }
     }
 }
