@@ -113,6 +113,9 @@ impl HalfMatrix {
             dst.copy_from_slice(bias);
             return;
         }
+        // The kernel, chosen once per product (detecting the features per group of
+        // panels cost ~5% of a 256 × 768 product).
+        let (fast, avx2) = (fast::available(), avx2::available());
         // Four panels at a time (64 columns): each x[k] is broadcast once for all four.
         let group = GROUP * self.rows;
         let outputs = dst
@@ -123,7 +126,9 @@ impl HalfMatrix {
             for (s, b) in sums.as_flattened_mut().iter_mut().zip(b) {
                 *s = *b;
             }
-            if !fast::accumulate(&mut sums, x, panels) && !avx2::accumulate(&mut sums, x, panels) {
+            let done = (fast && fast::accumulate(&mut sums, x, panels))
+                || (avx2 && avx2::accumulate(&mut sums, x, panels));
+            if !done {
                 accumulate_portable(&mut sums, x, panels);
             }
             out.copy_from_slice(&sums.as_flattened()[..out.len()]);

@@ -75,13 +75,15 @@ pub(super) fn gru_forward(
                 let z_out = &mut gates.z[at..at + w];
                 let n_out = &mut gates.n[at..at + w];
                 let ghn_out = &mut gates.ghn[at..at + w];
-                // Two passes, r and z first: each pass's iterations are independent and
-                // its chain of dependent operations short, so the processor overlaps
-                // several iterations (one pass with n waiting on r ran at a third of the
-                // speed, bound by that chain's latency). Each value's arithmetic is the same.
-                for ((r, z), k) in r_out.iter_mut().zip(z_out.iter_mut()).zip(0..w) {
-                    *r = sigmoid(gi_r[k] + gh_r[k]);
-                    *z = sigmoid(gi_z[k] + gh_z[k]);
+                // Three passes (r, z, then n and h'): each pass's iterations are
+                // independent and its chain of dependent operations short, so the processor
+                // overlaps several iterations; one pass, n waiting on r, was bound by that
+                // chain's latency. Each value's arithmetic is the same.
+                for ((r, gi), gh) in r_out.iter_mut().zip(gi_r).zip(gh_r) {
+                    *r = sigmoid(gi + gh);
+                }
+                for ((z, gi), gh) in z_out.iter_mut().zip(gi_z).zip(gh_z) {
+                    *z = sigmoid(gi + gh);
                 }
                 for k in 0..w {
                     let n = tanh(gi_n[k] + r_out[k] * gh_n[k]);
