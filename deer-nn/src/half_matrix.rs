@@ -113,8 +113,9 @@ impl HalfMatrix {
             dst.copy_from_slice(bias);
             return;
         }
-        // The kernel, chosen once per product (detecting the features per group of
-        // panels cost ~5% of a 256 × 768 product).
+        // Which kernels this processor has, asked once per product: without AVX-512,
+        // pulp's check for it (~15 feature tests) ran for every group of panels before
+        // the AVX2 kernel's turn.
         let (fast, avx2) = (fast::available(), avx2::available());
         // Four panels at a time (64 columns): each x[k] is broadcast once for all four.
         let group = GROUP * self.rows;

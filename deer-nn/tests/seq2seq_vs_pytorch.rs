@@ -176,14 +176,12 @@ fn check_online(case: &str, net: &Seq2Seq, batch: &Seq2SeqBatch, data: &Data, fe
         net.start(state, &mut states, &mut scratch);
         let mut one_by_one = states.clone();
         net.push_actions(actions, &mut states, &mut scratch);
+        // One at a time, with nothing kept from the pushes above: the same bits.
+        let mut fresh = OnlineScratch::default();
         for action in actions.chunks_exact(ACTION) {
-            net.push_actions(action, &mut one_by_one, &mut scratch);
+            net.push_actions(action, &mut one_by_one, &mut fresh);
         }
-        assert_close(
-            &format!("{case}: row {b} one action at a time"),
-            &one_by_one,
-            &states,
-        );
+        assert_eq!(one_by_one, states, "{case}: row {b} one action at a time");
         assert_close(
             &format!("{case}: online representation of row {b}"),
             &states[delay * h..],

@@ -81,8 +81,9 @@ pub struct GruModel {
     buffers: StepBuffers,
     tape: Seq2SeqTape,
     scratch: OnlineScratch,
-    /// The online steps' precision; with `F16`, `scratch` holds a copy of the current
-    /// weights (dropped when they change, remade at the next online step).
+    /// The online steps' precision; with `F16`, `scratch` holds half-precision copies of
+    /// the weights (not used once the weights change, remade at the next online step;
+    /// dropped at once where the weights change here, to free their memory).
     precision: OnlinePrecision,
 }
 

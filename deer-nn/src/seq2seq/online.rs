@@ -54,7 +54,7 @@ pub struct OnlineScratch {
     zeros: Vec<f32>,
     gates: Gates,
     tape: Seq2SeqTape,
-    /// When the online steps run at half precision.
+    /// Half-precision copies, used only while their weights version is the network's.
     half: Option<HalfCopies>,
     projections: ProjectionMemo,
 }
@@ -153,9 +153,10 @@ impl Seq2Seq {
     }
 
     /// Appends `h_{i+1} = GRU_en(MLP_A(a_i), h_i)` to `states` (`h_1 .. h_i`, `[i, K1]`)
-    /// for each action of `actions` (`[count, A]`), each projection kept from an earlier
-    /// call when that action was pushed since (bit for bit the same values), else made now,
-    /// one action at a time, so an encoding never depends on what was pushed before.
+    /// for each action of `actions` (`[count, A]`). Each action's input projection is the
+    /// one kept when the same action (bit for bit) was pushed recently with the same
+    /// weights and precision, else made now, one action at a time: either way the same
+    /// values, so an encoding never depends on what was pushed before.
     ///
     /// # Panics
     /// If `states` holds no state or `actions` is not a whole number of
@@ -216,7 +217,7 @@ impl Seq2Seq {
                         h,
                     );
                 }
-                _ => self.encoder_step_projected(
+                None => self.encoder_step_projected(
                     gi,
                     prev,
                     1,

@@ -57,7 +57,15 @@ impl ProjectionMemo {
                 ..Self::default()
             };
         }
-        self.capacity = self.capacity.max(MIN_CAPACITY).max(count.saturating_mul(2));
+        let capacity = self.capacity.max(MIN_CAPACITY).max(count.saturating_mul(2));
+        if capacity > self.capacity && self.next > 0 {
+            // Full and wrapped: the oldest first again, so the new slots fill after the
+            // newest and the oldest are still replaced first.
+            self.keys.rotate_left(self.next * self.action_dim);
+            self.rows.rotate_left(self.next * self.width);
+            self.next = 0;
+        }
+        self.capacity = capacity;
     }
 
     fn len(&self) -> usize {
@@ -78,6 +86,12 @@ impl ProjectionMemo {
     /// Keeps `projection` as `action`'s, in a free slot or the oldest one; returns it.
     pub(super) fn insert(&mut self, action: &[f32], projection: &[f32]) -> usize {
         let (a, w) = (self.action_dim, self.width);
+        debug_assert_eq!(action.len(), a, "ProjectionMemo::insert: action length");
+        debug_assert_eq!(
+            projection.len(),
+            w,
+            "ProjectionMemo::insert: projection length"
+        );
         let bits = action.iter().map(|v| v.to_bits());
         if self.len() < self.capacity {
             self.keys.extend(bits);
@@ -131,5 +145,21 @@ mod tests {
             memo.insert(&[i as f32], &[0.0, 0.0]);
         }
         assert!(memo.find(&[0.0]).is_some() && memo.find(&[39.0]).is_some());
+        // Full and wrapped, then grown: the oldest still go first.
+        for i in 40..45 {
+            memo.insert(&[i as f32], &[0.0, 0.0]);
+        }
+        assert_eq!(memo.find(&[4.0]), None);
+        memo.prepare(8, true, 1, 2, 21);
+        for i in 45..47 {
+            memo.insert(&[i as f32], &[0.0, 0.0]);
+        }
+        assert!(
+            memo.find(&[5.0]).is_some(),
+            "two new slots, nothing replaced"
+        );
+        memo.insert(&[47.0], &[0.0, 0.0]);
+        assert_eq!(memo.find(&[5.0]), None, "the oldest (5) replaced first");
+        assert!(memo.find(&[6.0]).is_some() && memo.find(&[47.0]).is_some());
     }
 }
