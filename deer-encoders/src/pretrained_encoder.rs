@@ -245,10 +245,16 @@ impl Seq2SeqEncoder {
     /// Brings the cache to `info`: one encoder step per action beyond the cached ones when
     /// the cached info state is a prefix of `info`, else from the received state.
     fn update_cache(&mut self, info: &InfoState) -> Result<()> {
+        // Bit for bit (`-0.0` is not `0.0` here), so an encoding never depends on the
+        // info states before it.
+        let same = |a: &[f32], b: &[f32]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
         let reusable = self.cache.as_ref().is_some_and(|c| {
             c.state_time == info.state_time
-                && c.state == info.state
-                && info.actions.starts_with(&c.actions)
+                && same(&c.state, &info.state)
+                && info.actions.len() >= c.actions.len()
+                && same(&c.actions, &info.actions[..c.actions.len()])
         });
         let mut cache = match self.cache.take() {
             Some(cache) if reusable => cache,
