@@ -32,7 +32,10 @@ pub(crate) fn clip(x: f64, lo: f64, hi: f64) -> f64 {
 /// (compiled for them), with a multiply then an add in the AVX2 ones. Measured against NumPy
 /// 2.4.6 (scipy-openblas 0.3.31) on 3-vectors: on an Intel Xeon with AVX-512 the FMA chain
 /// matched every case (a plain sum of squares about 79 % of them); on an AMD EPYC with AVX2
-/// only, the plain sum matched 20 000 of 20 000.
+/// only, the plain sum matched 20 000 of 20 000. On an AMD EPYC of family 0x1a (Zen 5) with
+/// AVX-512, OpenBLAS picked its Haswell kernels (`Core: Haswell`) and the plain sum matched
+/// 5 000 of 5 000 (the FMA chain 4 438); forced to its SkylakeX or Cooperlake kernels there
+/// (`OPENBLAS_CORETYPE`), the FMA chain matched every case, to its Zen ones the plain sum.
 pub(crate) fn norm(x: &[f64]) -> f64 {
     if openblas_fuses_its_scalar_loop() {
         x.iter().fold(0.0f64, |acc, &v| v.mul_add(v, acc)).sqrt()
@@ -42,16 +45,37 @@ pub(crate) fn norm(x: &[f64]) -> f64 {
 }
 
 /// Whether this processor gets OpenBLAS's AVX-512 kernels, whose scalar loops fuse (see
-/// [`norm`]); elsewhere than x86-64, as measured nowhere yet, the fused form.
+/// [`norm`]): one with AVX-512, except AMD's from family 0x1a (Zen 5) on, which OpenBLAS
+/// 0.3.31 does not know and gives its Haswell kernels. Elsewhere than x86-64, as measured
+/// nowhere yet, the fused form.
 fn openblas_fuses_its_scalar_loop() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx512f")
+        std::arch::is_x86_feature_detected!("avx512f") && amd_family().is_none_or(|f| f < 0x1a)
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
         true
     }
+}
+
+/// The processor's family (CPUID leaf 1, the extended family added to a base family of 0xf,
+/// as AMD numbers them) when it is AMD's ("AuthenticAMD"), else `None`.
+#[cfg(target_arch = "x86_64")]
+fn amd_family() -> Option<u32> {
+    use std::arch::x86_64::__cpuid;
+    let vendor = __cpuid(0);
+    // "Auth", "enti", "cAMD" in EBX, EDX, ECX.
+    if (vendor.ebx, vendor.edx, vendor.ecx) != (0x6874_7541, 0x6974_6e65, 0x444d_4163) {
+        return None;
+    }
+    let eax = __cpuid(1).eax;
+    let base = (eax >> 8) & 0xf;
+    Some(if base == 0xf {
+        base + ((eax >> 20) & 0xff)
+    } else {
+        base
+    })
 }
 
 /// `weight * np.sum(np.square(action))` for a float32 action: NumPy 2 keeps it float32 (the
