@@ -296,9 +296,10 @@ fn deer_checkout(given: Option<&Path>) -> Result<PathBuf> {
     Ok(dir)
 }
 
-/// deer's `[profile]` tables, with deer's own crates given its `dev` settings (in the
-/// plugin's workspace they are dependencies, which `package."*"` would optimise fully), so
-/// both workspaces build deer's crates the same way.
+/// deer's `[profile]` tables, with deer's own crates given each profile's own settings (in
+/// the plugin's workspace they are dependencies, which `package."*"` would optimise fully and
+/// build without checks) and, over those, deer's tables for one of its crates (deer-nn's
+/// `opt-level`), so both workspaces build deer's crates the same way.
 fn profiles(deer: &Path) -> Result<String> {
     let path = deer.join("Cargo.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
@@ -327,7 +328,7 @@ fn profiles(deer: &Path) -> Result<String> {
             continue;
         };
         let mut own = toml::Table::new();
-        for key in ["opt-level", "debug"] {
+        for key in ["opt-level", "debug", "debug-assertions", "overflow-checks"] {
             if let Some(v) = table.get(key) {
                 own.insert(key.to_string(), v.clone());
             }
@@ -340,7 +341,11 @@ fn profiles(deer: &Path) -> Result<String> {
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         if let Some(packages) = packages.as_table_mut() {
             for name in &crates {
-                packages.insert(name.clone(), toml::Value::Table(own.clone()));
+                let mut settings = own.clone();
+                if let Some(deers) = packages.get(name).and_then(toml::Value::as_table) {
+                    settings.extend(deers.clone());
+                }
+                packages.insert(name.clone(), toml::Value::Table(settings));
             }
         }
     }
@@ -460,5 +465,28 @@ mod tests {
         ] {
             assert!(plugin_name(bad).is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn a_plugin_workspace_builds_deers_crates_as_deer_does() {
+        let text = profiles(Path::new(env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        let dev = &table["profile"]["dev"]["package"];
+        // Dependencies: optimised, without checks.
+        assert_eq!(dev["*"]["opt-level"].as_integer(), Some(3));
+        assert_eq!(dev["*"]["overflow-checks"].as_bool(), Some(false));
+        // deer's crates: the dev profile's own settings, checks on ...
+        for name in ["deer", "deer-core", "deer-algos"] {
+            assert_eq!(dev[name]["opt-level"].as_integer(), Some(1), "{name}");
+            assert_eq!(
+                dev[name]["debug-assertions"].as_bool(),
+                Some(true),
+                "{name}"
+            );
+            assert_eq!(dev[name]["overflow-checks"].as_bool(), Some(true), "{name}");
+        }
+        // ... and deer's own table for one of them over those.
+        assert_eq!(dev["deer-nn"]["opt-level"].as_integer(), Some(3));
+        assert_eq!(dev["deer-nn"]["overflow-checks"].as_bool(), Some(true));
     }
 }
