@@ -48,6 +48,12 @@ pub struct RunSpec {
     /// The root of the run's seed tree (default 0).
     #[serde(default)]
     pub seed: u64,
+    /// What the run's name calls its method in place of `{agent}-{encoder}`: `name =
+    /// "sacas-given-data"` names the run `half_cheetah__sacas-given-data__const8__s1`. Runs
+    /// that differ only in other fields (offline data, budget, hyperparameters) so get
+    /// folders and report rows of their own. Letters, digits and `.-+`, at most 60.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// The undelayed environment.
     pub env: Box<dyn EnvSpec>,
     /// The delay process and its initial action fill (default: constant delay 0).
@@ -249,6 +255,15 @@ impl RunSpec {
     /// (bounds from [`crate::bounds`]) and each plugin's own [`EnvSpec::validate`] etc.,
     /// with the table named in errors. What `deer check` and every run call first.
     pub fn validate(&self) -> Result<()> {
+        if let Some(name) = &self.name {
+            let allowed = |c: char| c.is_ascii_alphanumeric() || ".-+".contains(c);
+            if name.is_empty() || name.len() > 60 || !name.chars().all(allowed) {
+                return Err(Error::spec(format!(
+                    "`name` = {name:?}: give 1 to 60 letters, digits, `.`, `-` or `+` (it \
+                     becomes part of the run's folder name)"
+                )));
+            }
+        }
         let train = &self.train;
         bounds::count("[train] total_steps", train.total_steps, 1)?;
         bounds::count("[train] warmup_steps", train.warmup_steps, 0)?;
@@ -287,13 +302,16 @@ impl RunSpec {
     }
 
     /// The run's name, `{env}__{agent}__{delay}__s{seed}` (the agent as `{agent}-{encoder}`
-    /// unless the encoder is `identity`, e.g. `sac-augmented`), safe as a folder name: each
+    /// unless the encoder is `identity`, e.g. `sac-augmented`; the spec's `name` in its
+    /// place where it has one), safe as a folder name: each
     /// label keeps only letters, digits and `.-_+` (others become `_`) and at most 60
     /// characters.
     pub fn run_name(&self) -> String {
         let encoder = self.encoder.label();
         // The encoder is named unless it is the identity: `sac-augmented` is SACAS.
-        let agent = if encoder == "identity" {
+        let agent = if let Some(name) = &self.name {
+            name.clone()
+        } else if encoder == "identity" {
             self.agent.label()
         } else {
             format!("{}-{encoder}", self.agent.label())

@@ -105,3 +105,27 @@ fn run_names_are_safe_folder_names() {
     let spec = RunSpec::from_toml_str(text, "run.toml").unwrap();
     assert_eq!(spec.run_name(), "index__random__rd1-1-1e-320__s0");
 }
+
+#[test]
+fn a_name_replaces_agent_and_encoder_in_the_run_name_and_must_be_safe() {
+    let base = "[env]\ntype = \"index\"\n[agent]\ntype = \"random\"\n";
+    let spec = RunSpec::from_toml_str(&format!("name = \"sacas-given-data\"\n{base}"), "run.toml")
+        .unwrap();
+    assert_eq!(spec.run_name(), "index__sacas-given-data__const0__s0");
+    // Written back with the resolved spec; absent, it is not written (older specs resolve as
+    // they did).
+    assert!(
+        spec.to_toml()
+            .unwrap()
+            .contains("name = \"sacas-given-data\"")
+    );
+    let plain = RunSpec::from_toml_str(base, "run.toml").unwrap();
+    assert!(!plain.to_toml().unwrap().contains("name"));
+    for bad in ["", "a/b", "two words", "a__b", &"x".repeat(61)] {
+        let msg = parse_err(&format!("name = {bad:?}\n{base}"));
+        assert!(
+            msg.contains("`name`") && msg.contains("run's folder name"),
+            "{bad:?}: {msg}"
+        );
+    }
+}

@@ -198,7 +198,7 @@ impl Sweep {
                 if cells.iter().any(|c| c.name == name) {
                     return Err(Error::spec(format!(
                         "{origin}: two runs of the sweep are named {name}; give specs that \
-                         differ in env, agent, encoder or delay"
+                         differ in env, agent, encoder or delay, or each a `name` of its own"
                     )));
                 }
                 cells.push(Cell {
