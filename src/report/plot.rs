@@ -1,7 +1,8 @@
 //! The report's figures, as PNG and SVG (through `plotters`): learning curves (the mean
 //! evaluation return over seeds with its 95% confidence band, one panel per column of the
 //! table, one line per row), and the final return against each grid axis of numbers
-//! (return vs delay, vs mu).
+//! (return vs delay, vs mu). Each panel's legend is drawn below it, so it covers no curve;
+//! past ten rows the colours come round again with dashed, then dotted lines.
 //!
 //! Text is drawn with an embedded font (`assets/fonts`, DejaVu Sans cut to Latin-1), so
 //! the figures render the same on a headless machine with no font installed.
@@ -11,7 +12,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::stats::{ci95_half_width, mean_and_spread};
 use super::{Group, NumericAxis, Report};
@@ -23,8 +26,15 @@ const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans-subset.ttf");
 /// The family name the figures use (registered with the embedded font).
 const FAMILY: &str = "sans-serif";
 
-/// A panel's size in pixels.
+/// A panel's size in pixels, its legend (below it) not counted.
 const PANEL: (u32, u32) = (520, 380);
+
+/// The height in pixels of one legend entry.
+const LEGEND_ENTRY: u32 = 16;
+
+/// The line patterns, one per pass through [`COLOURS`]: solid, then dashes, then dots, as
+/// `(dash, gap)` in pixels; 30 lines have each their own colour and pattern.
+const PATTERNS: [Option<(u32, u32)>; 3] = [None, Some((9, 5)), Some((2, 4))];
 
 /// The line colours (matplotlib's `tab10`), in row order.
 const COLOURS: [RGBColor; 10] = [
@@ -40,10 +50,43 @@ const COLOURS: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
-/// A line: its label, colour and points `(x, mean, half-width of the 95% interval)`.
+/// How a line is drawn: its colour and its pattern (`(dash, gap)`, solid if none).
+#[derive(Clone, Copy)]
+struct Look {
+    colour: RGBColor,
+    pattern: Option<(u32, u32)>,
+}
+
+impl Look {
+    /// The look of the `i`th row: the next colour, and after each ten the next pattern.
+    fn of_row(i: usize) -> Self {
+        Self {
+            colour: COLOURS[i % COLOURS.len()],
+            pattern: PATTERNS[(i / COLOURS.len()) % PATTERNS.len()],
+        }
+    }
+
+    /// Draws the path through `points` in this look.
+    fn draw<DB: DrawingBackend, CT: CoordTranslate>(
+        self,
+        area: &DrawingArea<DB, CT>,
+        points: Vec<CT::From>,
+    ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+    where
+        CT::From: Clone,
+    {
+        let style = self.colour.stroke_width(2);
+        match self.pattern {
+            None => area.draw(&PathElement::new(points, style)),
+            Some((dash, gap)) => area.draw(&DashedPathElement::new(points, dash, gap, style)),
+        }
+    }
+}
+
+/// A line: its label, look and points `(x, mean, half-width of the 95% interval)`.
 struct Line {
     label: String,
-    colour: RGBColor,
+    look: Look,
     points: Vec<(f64, f64, f64)>,
 }
 
@@ -88,7 +131,7 @@ pub(super) fn curves(report: &Report, out: &Path) -> Result<Vec<PathBuf>> {
                     let g = report.group(row, column)?;
                     Some(Line {
                         label: format!("{row} ({})", g.runs.len()),
-                        colour: COLOURS[i % COLOURS.len()],
+                        look: Look::of_row(i),
                         points: curve(g),
                     })
                 })
@@ -149,7 +192,7 @@ pub(super) fn versus(report: &Report, axis: &NumericAxis, out: &Path) -> Result<
             points.sort_by(|a, b| a.0.total_cmp(&b.0));
             let line = Line {
                 label: row.clone(),
-                colour: COLOURS[i % COLOURS.len()],
+                look: Look::of_row(i),
                 points,
             };
             match panels.iter_mut().find(|p| p.title == title) {
@@ -177,7 +220,8 @@ pub(super) fn versus(report: &Report, axis: &NumericAxis, out: &Path) -> Result<
     draw_both(&panels, &out.join(format!("return-vs-{name}")))
 }
 
-/// Draws `panels` side by side (at most three a row) as `{stem}.png` and `{stem}.svg`.
+/// Draws `panels` side by side (at most three a row), each with its legend below it, as
+/// `{stem}.png` and `{stem}.svg`.
 fn draw_both(panels: &[Panel], stem: &Path) -> Result<Vec<PathBuf>> {
     if panels.is_empty() {
         return Ok(Vec::new());
@@ -185,7 +229,7 @@ fn draw_both(panels: &[Panel], stem: &Path) -> Result<Vec<PathBuf>> {
     register_font()?;
     let columns = panels.len().min(3);
     let rows = panels.len().div_ceil(columns);
-    let size = (PANEL.0 * columns as u32, PANEL.1 * rows as u32);
+    let size = (PANEL.0 * columns as u32, panel_height(panels) * rows as u32);
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     let fail = |path: &Path, e: String| Error::Other(format!("drawing {}: {e}", path.display()));
@@ -202,6 +246,13 @@ fn draw_both(panels: &[Panel], stem: &Path) -> Result<Vec<PathBuf>> {
     Ok(vec![png, svg])
 }
 
+/// A panel's height with its legend: room for the longest legend of `panels`, so that
+/// every panel of a figure has the same size.
+fn panel_height(panels: &[Panel]) -> u32 {
+    let entries = panels.iter().map(|p| p.lines.len()).max().unwrap_or(0);
+    PANEL.1 + LEGEND_ENTRY * entries as u32 + 12
+}
+
 fn draw<B: DrawingBackend>(
     root: &DrawingArea<B, Shift>,
     panels: &[Panel],
@@ -211,7 +262,27 @@ fn draw<B: DrawingBackend>(
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let areas = root.split_evenly((rows, columns));
     for (panel, area) in panels.iter().zip(areas.iter()) {
-        draw_panel(area, panel).map_err(|e| e.to_string())?;
+        let (chart, legend) = area.split_vertically(PANEL.1);
+        draw_panel(&chart, panel).map_err(|e| e.to_string())?;
+        draw_legend(&legend, panel).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The panel's legend, one line per entry below the chart, where it covers no curve.
+fn draw_legend<B: DrawingBackend>(
+    area: &DrawingArea<B, Shift>,
+    panel: &Panel,
+) -> std::result::Result<(), DrawingAreaErrorKind<B::ErrorType>> {
+    let font = (FAMILY, 12).into_font().color(&BLACK);
+    for (k, line) in panel.lines.iter().enumerate() {
+        let y = (LEGEND_ENTRY * k as u32 + LEGEND_ENTRY / 2 + 4) as i32;
+        line.look.draw(area, vec![(68, y), (96, y)])?;
+        area.draw(&Text::new(
+            line.label.as_str(),
+            (104, y),
+            font.pos(Pos::new(HPos::Left, VPos::Center)),
+        ))?;
     }
     Ok(())
 }
@@ -251,7 +322,7 @@ fn draw_panel<B: DrawingBackend>(
         .y_label_formatter(&|v| short(*v))
         .draw()?;
     for line in &panel.lines {
-        let colour = line.colour;
+        let colour = line.look.colour;
         if line.points.iter().any(|p| p.2 > 0.0) {
             let band: Vec<(f64, f64)> = line
                 .points
@@ -261,15 +332,10 @@ fn draw_panel<B: DrawingBackend>(
                 .collect();
             chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.18))))?;
         }
-        chart
-            .draw_series(LineSeries::new(
-                line.points.iter().map(|&(x, m, _)| (x, m)),
-                colour.stroke_width(2),
-            ))?
-            .label(&line.label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-            });
+        line.look.draw(
+            chart.plotting_area(),
+            line.points.iter().map(|&(x, m, _)| (x, m)).collect(),
+        )?;
         if line.points.len() < 12 {
             chart.draw_series(
                 line.points
@@ -278,13 +344,6 @@ fn draw_panel<B: DrawingBackend>(
             )?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font((FAMILY, 12))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()?;
     Ok(())
 }
 
@@ -303,5 +362,69 @@ fn short(v: f64) -> String {
         format!("{v:.1}")
     } else {
         format!("{v:.2}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A panel of `rows` lines, each with points at x = 0..5.
+    fn panel(rows: usize) -> Panel {
+        Panel {
+            title: "t".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            lines: (0..rows)
+                .map(|i| Line {
+                    label: format!("row-{i}"),
+                    look: Look::of_row(i),
+                    points: (0..5).map(|s| (s as f64, (i * s) as f64, 1.0)).collect(),
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn thirty_rows_look_different() {
+        let looks: Vec<_> = (0..30).map(Look::of_row).collect();
+        for (i, a) in looks.iter().enumerate() {
+            for b in &looks[i + 1..] {
+                assert!(a.colour != b.colour || a.pattern != b.pattern);
+            }
+        }
+        assert_eq!(looks[10].colour, looks[0].colour);
+        assert_eq!(looks[10].pattern, Some((9, 5)));
+    }
+
+    #[test]
+    fn the_legend_lies_below_the_curves() {
+        let dir = std::env::temp_dir().join(format!("deer-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let panels = [panel(12), panel(3)];
+        let written = draw_both(&panels, &dir.join("curves")).unwrap();
+        assert_eq!(written.len(), 2);
+        let svg = std::fs::read_to_string(dir.join("curves.svg")).unwrap();
+        let height = PANEL.1 + LEGEND_ENTRY * 12 + 12;
+        assert!(
+            svg.contains(&format!("height=\"{height}\"")),
+            "{}",
+            &svg[..200]
+        );
+        // Every label is drawn once, in the strip under its panel's chart.
+        for i in 0..12 {
+            let label = format!("\nrow-{i}\n</text>");
+            let at = svg.find(&label).unwrap_or_else(|| panic!("no {label}"));
+            let tag = &svg[svg[..at].rfind("<text").unwrap()..at];
+            let y: f64 = tag
+                .split("y=\"")
+                .nth(1)
+                .and_then(|r| r.split('"').next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("no y in {tag}"));
+            assert!(y > f64::from(PANEL.1), "row-{i} at y {y}");
+            assert_eq!(svg.matches(&label).count(), if i < 3 { 2 } else { 1 });
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
