@@ -1,8 +1,8 @@
 //! `deer sweep` over a sweep file as a user runs it: `deer check` expands it, `--jobs 2`
 //! gives a sequential run's numbers, a second run resumes (completed cells skipped, broken
-//! ones restarted or retried, nothing deleted), `deer report` writes the paper's table and
-//! figures, every run writes TensorBoard events, and `--executor ray` (a local Ray head on
-//! loopback) gives the same results again.
+//! ones restarted or retried, one that another process holds left alone, nothing deleted),
+//! `deer report` writes the paper's table and figures, every run writes TensorBoard events,
+//! and `--executor ray` (a local Ray head on loopback) gives the same results again.
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
@@ -189,6 +189,31 @@ fn a_sweep_file_is_checked_run_in_parallel_resumed_and_reported() {
         numbers(&failed),
         numbers(&dir.path().join("one/grid/sacas__delay-3__s2"))
     );
+
+    // A cell that another deer process holds (a second sweep over the folder, say) is left
+    // as it is, though it looks killed before its first checkpoint: not moved, not started.
+    let live = folder.join("sacas__delay-3__s1");
+    std::fs::remove_dir_all(live.join("checkpoint")).unwrap();
+    std::fs::remove_file(live.join("summary.json")).unwrap();
+    let lock = std::fs::File::options()
+        .write(true)
+        .open(live.join("run.lock"))
+        .unwrap();
+    lock.lock().unwrap();
+    let out = sweep("two", &["--threads", "1"]);
+    assert!(
+        !out.status.success(),
+        "a cell it could not run fails the sweep"
+    );
+    let text = stdout(&out);
+    assert!(text.contains("0 to run"), "{text}");
+    assert!(
+        text.contains("sacas__delay-3__s1: running in another deer process"),
+        "{text}"
+    );
+    assert!(live.join("metrics.csv").is_file());
+    assert!(!folder.join("sacas__delay-3__s1.old-1").exists());
+    drop(lock);
 }
 
 #[test]

@@ -11,6 +11,9 @@ use crate::{Error, Result};
 pub enum CellState {
     /// No folder (or an empty one): not started.
     New,
+    /// A deer process is running it now (it holds the folder's `run.lock`): another sweep,
+    /// a `deer run` or a `deer resume`. A sweep leaves it alone.
+    Running,
     /// Every step ran.
     Completed,
     /// Stopped on request with a checkpoint (`deer resume` continues it).
@@ -50,6 +53,9 @@ impl CellState {
         if empty {
             return Ok(Self::New);
         }
+        if held(&run.join("run.lock"))? {
+            return Ok(Self::Running);
+        }
         if let Ok(held) = std::fs::read_to_string(run.join("spec.toml"))
             && held != spec
         {
@@ -74,6 +80,11 @@ impl CellState {
         match self {
             Self::New => Action::Start { move_aside: false },
             Self::Completed => Action::Skip("completed, skipped".into()),
+            Self::Running => Action::Skip(
+                "running in another deer process now (it holds run.lock), skipped: run the \
+                 sweep again once that one ends"
+                    .into(),
+            ),
             Self::Interrupted | Self::Killed => Action::Resume,
             Self::Unresumable => Action::Start { move_aside: true },
             Self::Failed(_) if retry_failed => Action::Start { move_aside: true },
@@ -93,6 +104,7 @@ impl fmt::Display for CellState {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             Self::New => "not started",
+            Self::Running => "running in another deer process",
             Self::Completed => "completed",
             Self::Interrupted => "interrupted",
             Self::Killed => "killed after a checkpoint",
@@ -100,6 +112,21 @@ impl fmt::Display for CellState {
             Self::Failed(_) => "failed",
             Self::Foreign => "another spec's run",
         })
+    }
+}
+
+/// Whether another process holds the lock file `lock` (see `RunDir::lock`); false if it
+/// does not exist.
+fn held(lock: &Path) -> Result<bool> {
+    let file = match std::fs::File::options().write(true).open(lock) {
+        Ok(file) => file,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+        Err(e) => return Err(Error::io(lock, e)),
+    };
+    match file.try_lock() {
+        Ok(()) => Ok(false),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(true),
+        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(lock, e)),
     }
 }
 
@@ -150,6 +177,13 @@ mod tests {
             CellState::Unresumable.action(false),
             Action::Start { move_aside: true }
         );
+        // A live process's folder is left alone, whatever else it holds.
+        let lock = std::fs::File::create(run.join("run.lock")).unwrap();
+        lock.lock().unwrap();
+        assert_eq!(of(&run), CellState::Running);
+        assert!(matches!(CellState::Running.action(true), Action::Skip(_)));
+        drop(lock);
+        assert_eq!(of(&run), CellState::Unresumable);
         std::fs::create_dir(run.join("checkpoint")).unwrap();
         assert_eq!(of(&run), CellState::Killed);
         assert_eq!(CellState::Killed.action(false), Action::Resume);

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use super::CellJob;
+use super::{CellJob, CellState};
 use crate::{Error, Result};
 
 /// Runs `jobs` as child processes of this binary, `parallel` at a time, in order; returns
@@ -24,6 +24,17 @@ pub(super) fn run(jobs: &[CellJob], parallel: usize, quiet: bool) -> Result<Vec<
     loop {
         while running.len() < parallel.max(1) && next < jobs.len() && !stop.load(Ordering::SeqCst) {
             let job = &jobs[next];
+            if let Some(state) = job.taken_elsewhere()? {
+                crate::cli::print_lines([format!(
+                    "[{}/{}] {}: {state} since the sweep began, skipped",
+                    next + 1,
+                    jobs.len(),
+                    job.name
+                )])?;
+                outcomes[next] = Some(state == CellState::Completed);
+                next += 1;
+                continue;
+            }
             let log = std::fs::File::create(&job.log).map_err(|e| Error::io(&job.log, e))?;
             let err = log.try_clone().map_err(|e| Error::io(&job.log, e))?;
             let child = Command::new(&exe)

@@ -128,6 +128,18 @@ pub struct CellJob {
     pub threads: usize,
     /// Its run folder.
     pub run: PathBuf,
+    /// Its resolved run spec, to tell its folder's state again when it is about to start.
+    #[serde(skip)]
+    pub resolved: String,
+}
+
+impl CellJob {
+    /// The cell's state if another process completed it or is running it since the sweep
+    /// planned it (two sweeps over one folder), so that it is not started again.
+    fn taken_elsewhere(&self) -> Result<Option<CellState>> {
+        let state = CellState::of(&self.run, &self.resolved)?;
+        Ok(matches!(state, CellState::Completed | CellState::Running).then_some(state))
+    }
 }
 
 impl Sweep {
@@ -283,6 +295,7 @@ impl Sweep {
                 log: self.folder.join("logs").join(format!("{}.log", cell.name)),
                 threads: options.threads,
                 run,
+                resolved,
             });
         }
         let completed = self.cells.len() - jobs.len() - failed_before.len();
@@ -359,5 +372,41 @@ fn cell_result(run: &Path) -> String {
         ),
         Some(s) => format!("{:?} at step {}", s.status, s.steps).to_lowercase(),
         None => "no summary".to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn a_job_taken_by_another_process_since_the_plan_is_not_started() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("cell");
+        let job = CellJob {
+            name: "cell".into(),
+            args: Vec::new(),
+            log: dir.path().join("cell.log"),
+            threads: 1,
+            run: run.clone(),
+            resolved: "seed = 1\n".into(),
+        };
+        assert_eq!(job.taken_elsewhere().unwrap(), None);
+        std::fs::create_dir(&run).unwrap();
+        let lock = std::fs::File::create(run.join("run.lock")).unwrap();
+        lock.lock().unwrap();
+        assert_eq!(job.taken_elsewhere().unwrap(), Some(CellState::Running));
+        drop(lock);
+        assert_eq!(job.taken_elsewhere().unwrap(), None);
+        std::fs::write(
+            run.join("summary.json"),
+            r#"{"run_name":"cell","status":"completed","error":null,"steps":3,"episodes":0,
+            "evals":[],"final_eval_return":null,"best_eval_return":null,"wall_seconds":1.0,
+            "steps_per_second":3.0}"#,
+        )
+        .unwrap();
+        assert_eq!(job.taken_elsewhere().unwrap(), Some(CellState::Completed));
     }
 }
