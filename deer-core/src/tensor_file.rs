@@ -4,7 +4,7 @@
 //! [`write()`] takes [`Column`]s and writes atomically; [`TensorFile::read`] checks a file's
 //! `format` metadata, and its columns' dtypes and shapes, with errors that name the file.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -91,7 +91,7 @@ fn content_sha256(
 
 /// Writes `columns` and `metadata` (which must hold a `format` entry naming the file's
 /// kind and version) to `path`, atomically: a crash leaves the old file or none, never a
-/// torn one.
+/// torn one. The same columns and metadata always give the same bytes.
 pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String>) -> Result<()> {
     let mut views = Vec::with_capacity(columns.len());
     for c in columns {
@@ -99,9 +99,8 @@ pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String
             .map_err(|e| Error::Other(format!("{}: column `{}`: {e}", path.display(), c.name)))?;
         views.push((c.name.as_str(), view));
     }
-    let mut sorted = metadata.clone();
-    sorted.insert(HASHED_KEY.to_string(), HASH_KEY.to_string());
-    let mut metadata: HashMap<String, String> = sorted.clone().into_iter().collect();
+    let mut metadata = metadata.clone();
+    metadata.insert(HASHED_KEY.to_string(), HASH_KEY.to_string());
     let parts: Vec<(&str, Dtype, &[usize], &[u8])> = columns
         .iter()
         .map(|c| {
@@ -113,10 +112,50 @@ pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String
             )
         })
         .collect();
-    metadata.insert(HASH_KEY.to_string(), content_sha256(&sorted, parts));
-    let bytes = safetensors::serialize(views, Some(metadata))
+    let hash = content_sha256(&metadata, parts);
+    metadata.insert(HASH_KEY.to_string(), hash);
+    let bytes = safetensors::serialize(views, None)
         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+    let bytes = with_metadata(&bytes, &metadata)
+        .map_err(|why| Error::Other(format!("{}: {why}", path.display())))?;
     RunDir::write_atomic(path, &bytes)
+}
+
+/// The length of a safetensors file's header-size prefix, and the multiple its header is
+/// padded to with spaces.
+const HEADER_ALIGN: usize = 8;
+
+/// `file`, a safetensors file that safetensors wrote without metadata, with `metadata` as
+/// its header's first entry, in key order. `safetensors::serialize` takes the metadata as a
+/// `HashMap`, whose order changes from one process to the next, so two writes of one
+/// content would differ in their bytes.
+fn with_metadata(
+    file: &[u8],
+    metadata: &BTreeMap<String, String>,
+) -> std::result::Result<Vec<u8>, String> {
+    let size = file
+        .get(..HEADER_ALIGN)
+        .and_then(|b| <[u8; HEADER_ALIGN]>::try_from(b).ok())
+        .map(u64::from_le_bytes)
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or("safetensors wrote no header size")?;
+    let header = file
+        .get(HEADER_ALIGN..HEADER_ALIGN + size)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("safetensors wrote a header that is not text")?;
+    let tensors = header
+        .trim_end_matches(' ')
+        .strip_prefix('{')
+        .ok_or("safetensors wrote a header that is not a JSON object")?;
+    let metadata = serde_json::to_string(metadata).map_err(|e| e.to_string())?;
+    let separator = if tensors.starts_with('}') { "" } else { "," };
+    let mut header = format!("{{\"__metadata__\":{metadata}{separator}{tensors}").into_bytes();
+    header.resize(header.len().next_multiple_of(HEADER_ALIGN), b' ');
+    let mut bytes = Vec::with_capacity(HEADER_ALIGN + header.len() + file.len());
+    bytes.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&file[HEADER_ALIGN + size..]);
+    Ok(bytes)
 }
 
 /// A safetensors file read whole, for typed access to its columns and metadata.
@@ -338,6 +377,37 @@ mod tests {
             file.flags("done", &[4])?,
             file.metadata().clone(),
         ))
+    }
+
+    #[test]
+    fn one_content_written_twice_gives_the_same_bytes_with_the_metadata_in_key_order() {
+        let dir = tempfile::tempdir().unwrap();
+        // Enough keys that two `HashMap`s (each with its own random order) would almost
+        // surely list them differently.
+        let mut metadata: BTreeMap<String, String> = (0..24)
+            .map(|i| (format!("key{i:02}"), format!("value \"{i}\"")))
+            .collect();
+        metadata.insert("format".to_string(), "deer-test-v1".to_string());
+        let columns = [
+            Column::f32("x", vec![2, 3], &[0.5, -1.0, 2.0, 3.5, 0.0, 1e-3]),
+            Column::flags("done", vec![4], &[false, true, false, true]),
+        ];
+        let paths = [
+            dir.path().join("a.safetensors"),
+            dir.path().join("b.safetensors"),
+        ];
+        for path in &paths {
+            write(path, &columns, &metadata).unwrap();
+        }
+        let bytes = paths.each_ref().map(|p| std::fs::read(p).unwrap());
+        assert_eq!(bytes[0], bytes[1]);
+        let (_, header) = SafeTensors::read_metadata(&bytes[0]).unwrap();
+        assert_eq!(header.metadata().clone().unwrap().len(), metadata.len() + 2);
+        let text = String::from_utf8_lossy(&bytes[0]);
+        let at = |key: &str| text.find(&format!("\"{key}\"")).unwrap();
+        let keys: Vec<&String> = metadata.keys().collect();
+        assert!(keys.windows(2).all(|w| at(w[0]) < at(w[1])), "{text}");
+        assert_eq!(contents(&paths[0]).unwrap().2, metadata);
     }
 
     #[test]
