@@ -301,11 +301,28 @@ def write_offline(b):
           ("; beside them SACAS without and with that data." if b.small else "."))
     # Table "Comparison of algorithms with DEER's offline datasets" (delay 4): each baseline
     # without ("before") and with ("after") DEER's data; DEER itself is the same in both.
+    # The small one is the reduced table of results/2026-12-24-dcac-given-data: the paper's
+    # three envs at 50k env steps, DC/AC learning from 5 000 stored transitions as SACAS
+    # (RLRD's 10 000 would leave it fewer updates), DATS at its reduced planner and budget.
+    small_extra = ""
+    if b.small:
+        o.envs = ["half_cheetah", "hopper", "walker2d"]
+        o.steps = 50_000
+        o.text = ("three MuJoCo envs (half_cheetah, hopper, walker2d), 50k env steps per run "
+                  "(DATS 10k), 3 seeds, experts trained 100k steps")
+        small_extra = (
+            '\n[[when]]\nmethod = ["rlrd", "rlrd-offline"]\n[when.set]\n'
+            '"agent.learning_starts" = 5000\n'
+            '\n# DATS plans every step: the budget of '
+            'configs/experiments/half-cheetah-const4-dats.toml.\n'
+            '[[when]]\nmethod = ["dats", "dats-offline"]\n[when.set]\n'
+            '"train.total_steps" = 10000\n"train.warmup_steps" = 1000\n'
+            '"eval.every" = 2500\n"eval.episodes" = 1\n')
     sweep("offline-data", o,
           base(o) + "\n" + envs(o) + "\n" + methods(["deer", "sacas", "rlrd"]) + "\n" +
           offline_methods(o, ["sacas-offline", "rlrd-offline", "dats", "dats-offline"]) + "\n" +
           pretrain_data(o, ["deer"]) + "\n" +
-          offline_data(o, ["sacas-offline", "rlrd-offline", "dats-offline"]),
+          offline_data(o, ["sacas-offline", "rlrd-offline", "dats-offline"]) + small_extra,
           "The paper's table of baselines before and after DEER's offline data: SACAS's replay "
           "buffer, RLRD's memory and DATS's model data filled with it first.")
 
