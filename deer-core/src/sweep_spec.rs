@@ -271,6 +271,8 @@ impl SweepSpec {
         'combinations: loop {
             let mut table = self.base.clone();
             let mut labels = Vec::with_capacity(self.axes.len());
+            // Which part of the sweep file set each overridden path, in order.
+            let mut setters: Vec<(&str, String)> = Vec::new();
             for (axis, &i) in self.axes.iter().zip(&choice) {
                 let option = &axis.options[i];
                 for (path, value) in &option.overrides {
@@ -280,6 +282,10 @@ impl SweepSpec {
                             self.origin, axis.name, option.label
                         ))
                     })?;
+                    setters.push((
+                        path,
+                        format!("axis `{}`, option `{}`", axis.name, option.label),
+                    ));
                 }
                 labels.push((axis.name.clone(), option.label.clone()));
             }
@@ -301,6 +307,7 @@ impl SweepSpec {
                     set_path(&mut table, path, value.clone()).map_err(|e| {
                         Error::spec(format!("{}: [[when]] #{}: {e}", self.origin, n + 1))
                     })?;
+                    setters.push((path, format!("[[when]] #{}", n + 1)));
                 }
             }
             for &seed in &self.seeds {
@@ -319,7 +326,7 @@ impl SweepSpec {
                     labels.iter().map(|(a, l)| format!("{a}: {l}")).collect();
                 let origin = format!("{}, cell {name} ({})", self.origin, options.join(", "));
                 RunSpec::from_toml_str(&spec, &origin)
-                    .map_err(|e| with_cell_line(e, &origin, &spec))?;
+                    .map_err(|e| with_cell_line(e, &origin, &spec, &setters))?;
                 cells.push(Cell {
                     name,
                     labels: labels.clone(),
@@ -335,25 +342,62 @@ impl SweepSpec {
 }
 
 /// `error` (from parsing a cell's `spec`, named `origin`) with the line of the cell's spec
-/// it points at, when it points at one and does not show it already: that line is nowhere
-/// in the sweep file as written.
-fn with_cell_line(error: Error, origin: &str, spec: &str) -> Error {
+/// it points at, when it points at one: that line is nowhere in the sweep file as written,
+/// so it is shown (unless the message shows it already) with its dotted path and what in
+/// the sweep file set it: the axis option or `[[when]]` of `setters` (each overridden
+/// path with its setter, in the order they were applied) that set it last, or the base.
+fn with_cell_line(error: Error, origin: &str, spec: &str, setters: &[(&str, String)]) -> Error {
     let Error::Spec(message) = error else {
         return error;
     };
-    let line = message
+    let number = message
         .strip_prefix(origin)
         .and_then(|rest| rest.strip_prefix(':'))
         .and_then(|rest| rest.split(':').next())
-        .and_then(|n| n.parse::<usize>().ok())
-        .and_then(|n| spec.lines().nth(n.wrapping_sub(1)))
-        .map(str::trim);
-    match line {
-        Some(line) if !line.is_empty() && !message.contains(line) => {
-            Error::Spec(format!("{message}\n    {line}"))
-        }
-        _ => Error::Spec(message),
+        .and_then(|n| n.parse::<usize>().ok());
+    let Some((line, path)) = number.and_then(|n| cell_line(spec, n)) else {
+        return Error::Spec(message);
+    };
+    let setter = setters
+        .iter()
+        .rev()
+        .find(|(set, _)| path == *set || path.starts_with(&format!("{set}.")))
+        .map_or_else(
+            || "from the base".to_string(),
+            |(_, by)| format!("set by {by}"),
+        );
+    let shown = if message.contains(line) {
+        String::new()
+    } else {
+        format!("\n    {line}")
+    };
+    Error::Spec(format!("{message}{shown}\n    (`{path}`, {setter})"))
+}
+
+/// Line `number` (from 1) of a cell's `spec` as TOML writes it, trimmed, with the dotted
+/// path of its key (under the `[table]` or `[[array]]` header above it); `None` for a line
+/// that is not there, is blank or is a header.
+fn cell_line(spec: &str, number: usize) -> Option<(&str, String)> {
+    let lines: Vec<&str> = spec.lines().collect();
+    let line = lines.get(number.checked_sub(1)?)?.trim();
+    let (key, _) = line.split_once(" = ")?;
+    if line.starts_with('[') {
+        return None;
     }
+    let header = lines[..number - 1]
+        .iter()
+        .rev()
+        .map(|l| l.trim())
+        .find(|l| l.starts_with('['))
+        .map(|h| h.trim_matches(|c| c == '[' || c == ']'))
+        .unwrap_or_default();
+    let key = key.trim().trim_matches('"');
+    let path = if header.is_empty() {
+        key.to_string()
+    } else {
+        format!("{}.{key}", header.replace('"', ""))
+    };
+    Some((line, path))
 }
 
 /// Steps `choice` (one option index per axis) to the next combination, the last axis
@@ -808,6 +852,27 @@ train = { warmup_steps = 3 }
                 "{err}"
             );
         }
+    }
+
+    #[test]
+    fn a_bad_value_a_cell_got_is_named_by_its_path_and_what_set_it() {
+        let text =
+            format!("{BASE}[[when]]\nmethod = \"b\"\n[when.set]\n\"train.warmup_steps\" = 1.5\n");
+        let err = parse(&text).unwrap().cells().unwrap_err().to_string();
+        assert!(
+            err.contains("warmup_steps = 1.5")
+                && err.contains("(`train.warmup_steps`, set by [[when]] #1)"),
+            "{err}"
+        );
+        let text = BASE.replace(
+            "train = { warmup_steps = 3 }",
+            "train = { warmup_steps = -3 }",
+        );
+        let err = parse(&text).unwrap().cells().unwrap_err().to_string();
+        assert!(
+            err.contains("(`train.warmup_steps`, set by axis `method`, option `b`)"),
+            "{err}"
+        );
     }
 
     #[test]
