@@ -301,7 +301,7 @@ def write_offline(b):
           ("; beside them SACAS without and with that data." if b.small else "."))
     # Table "Comparison of algorithms with DEER's offline datasets" (delay 4): each baseline
     # without ("before") and with ("after") DEER's data; DEER itself is the same in both.
-    # The small one is the reduced table of results/2026-12-24-dcac-given-data: the paper's
+    # The small one is the reduced table of results/2026-12-24-baselines-given-data: the paper's
     # three envs at 50k env steps, DC/AC learning from 5 000 stored transitions as SACAS
     # (RLRD's 10 000 would leave it fewer updates), DATS at its reduced planner and budget.
     small_extra = ""
