@@ -176,19 +176,23 @@ fn replace<'a, M: Module>(module: M, source: &'a mut ReadNamed<'a>) -> Result<M>
 
 /// Every float parameter's values, one after the other (burn's layout).
 pub fn flat_values<M: Module>(module: &M) -> Result<Vec<f32>> {
-    Ok(collect(module, None)?
-        .into_iter()
-        .flat_map(|e| e.values)
-        .collect())
+    Ok(concatenated(collect(module, None)?))
 }
 
 /// Every float parameter's gradient in `grads` (from `loss.backward()`), in the layout of
 /// [`flat_values`]; zeros for a parameter that took none.
 pub fn flat_gradients<M: Module>(module: &M, grads: &Gradients) -> Result<Vec<f32>> {
-    Ok(collect(module, Some(grads))?
-        .into_iter()
-        .flat_map(|e| e.values)
-        .collect())
+    Ok(concatenated(collect(module, Some(grads))?))
+}
+
+/// The entries' values one after another, copied slice by slice into one allocation (a
+/// `flat_map(..).collect()` went element by element, a quarter of an IQL update's time).
+fn concatenated(entries: Vec<Entry>) -> Vec<f32> {
+    let mut flat = Vec::with_capacity(entries.iter().map(|e| e.values.len()).sum());
+    for e in &entries {
+        flat.extend_from_slice(&e.values);
+    }
+    flat
 }
 
 /// `module` with its parameters set from `flat` (the layout of [`flat_values`]).
