@@ -270,11 +270,32 @@ impl DatasetSpec {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// This spec as the TOML its artifact's key is made from.
+    fn artifact_spec(&self) -> Result<String> {
+        toml::to_string(self)
+            .map_err(|e| Error::Other(format!("cannot write the dataset spec as TOML: {e}")))
+    }
+
+    /// The keys of the artifacts this dataset is made of, as [`ArtifactStore::key`] gives
+    /// them: each expert source's trained run, in order, then the dataset itself.
+    pub fn artifact_keys(&self) -> Result<Vec<String>> {
+        let mut keys = Vec::new();
+        for source in &self.sources {
+            if let SourceSpec::Expert {
+                train: Some(train), ..
+            } = source
+            {
+                keys.push(ArtifactStore::key("expert", &train.to_toml()?));
+            }
+        }
+        keys.push(ArtifactStore::key("dataset", &self.artifact_spec()?));
+        Ok(keys)
+    }
+
     /// The dataset as a cached artifact of `store` (collected, and its experts trained,
     /// if missing): the path of its trajectory file.
     pub fn build_artifact(&self, store: &ArtifactStore, progress: bool) -> Result<PathBuf> {
-        let spec = toml::to_string(self)
-            .map_err(|e| Error::Other(format!("cannot write the dataset spec as TOML: {e}")))?;
+        let spec = self.artifact_spec()?;
         let quiet = Progress::new(1, progress);
         let dir = store.get_or_build("dataset", &spec, "dataset", &quiet, |dir| {
             self.collect(store, progress)?.save(&dir.join(DATASET_FILE))

@@ -58,21 +58,26 @@ pub fn shipped_configs() -> Vec<std::path::PathBuf> {
         if path.extension().is_none_or(|e| e != "toml") || path.ends_with("delay-example.toml") {
             return false;
         }
-        let text = std::fs::read_to_string(path).unwrap();
-        let needs_features = [
-            "half_cheetah",
-            "hopper",
-            "walker2d",
-            "ant",
-            "swimmer",
-            "reacher",
-            "gymnasium",
-        ]
-        .iter()
-        .any(|env| text.contains(&format!("type = \"{env}\"")));
-        !needs_features || cfg!(all(feature = "mujoco", feature = "python"))
+        buildable(&std::fs::read_to_string(path).unwrap())
     });
     configs
+}
+
+/// Whether this build can build the spec `text`: without MuJoCo or Python, a spec that
+/// names a MuJoCo or gymnasium env is not.
+pub fn buildable(text: &str) -> bool {
+    let needs_features = [
+        "half_cheetah",
+        "hopper",
+        "walker2d",
+        "ant",
+        "swimmer",
+        "reacher",
+        "gymnasium",
+    ]
+    .iter()
+    .any(|env| text.contains(&format!("type = \"{env}\"")));
+    !needs_features || cfg!(all(feature = "mujoco", feature = "python"))
 }
 
 /// `f` of every item, two at a time (each call runs a `deer` process; CI has two cores), in

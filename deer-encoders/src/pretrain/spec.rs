@@ -275,6 +275,17 @@ impl PretrainSpec {
         })
     }
 
+    /// The keys of the artifacts this pretraining is made of, as [`ArtifactStore::key`]
+    /// gives them: those of its `[collect]` dataset (none for a `dataset` file), then its own.
+    pub fn artifact_keys(&self) -> Result<Vec<String>> {
+        let mut keys = match self.source().collect {
+            Some(collect) => collect.artifact_keys()?,
+            None => Vec::new(),
+        };
+        keys.push(ArtifactStore::key(ARTIFACT_KIND, &self.to_toml()?));
+        Ok(keys)
+    }
+
     /// The artifact folder of this pretraining, if it was built.
     pub fn built_artifact(&self, store: &ArtifactStore) -> Result<Option<PathBuf>> {
         Ok(store.built(ARTIFACT_KIND, &self.to_toml()?))
