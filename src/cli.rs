@@ -10,10 +10,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use crate::commands;
-use crate::commands::output::to_stderr;
-
-// The crate's other modules print through `crate::cli::print_lines`.
-pub(crate) use crate::commands::output::print_lines;
+use deer_run::output::to_stderr;
 
 /// Reinforcement learning under observation delays.
 #[derive(Debug, Parser)]

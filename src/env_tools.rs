@@ -24,7 +24,7 @@ pub fn verify(name: &str, steps: u64, seed: u64) -> Result<ExitCode> {
     let steps = usize::try_from(steps).map_err(|e| Error::spec(e.to_string()))?;
     let (id, d) = crate::envs::python::verify(spec.as_ref(), steps, seed)?;
     let times = |n: usize| if n == 1 { "time" } else { "times" };
-    crate::cli::print_lines([
+    deer_run::output::print_lines([
         format!(
             "{name} (native) vs gymnasium {id}: {} steps, {} episode{}, seed {seed}",
             d.steps,
@@ -93,7 +93,7 @@ pub fn bench_env(steps: u64, repeats: u64, seed: u64) -> Result<()> {
         xs.sort_by(f64::total_cmp);
         xs[xs.len() / 2]
     };
-    crate::cli::print_lines([
+    deer_run::output::print_lines([
         format!("env steps/s, median of {repeats} runs of {steps} steps (one thread each)"),
         format!(
             "{:<16} {:>12} {:>14} {:>14} {:>15} {:>14}",
@@ -117,7 +117,7 @@ pub fn bench_env(steps: u64, repeats: u64, seed: u64) -> Result<()> {
             p.push(python_steps_per_second(id, steps, seed)?);
         }
         let (n, g, p) = (median(n), median(g), median(p));
-        crate::cli::print_lines([format!(
+        deer_run::output::print_lines([format!(
             "{:<16} {:>12.0} {:>14.0} {:>14.0} {:>14.2}x {:>13.2}x",
             id,
             n,

@@ -14,7 +14,7 @@ pub fn import(id: &str, out: &Path) -> Result<()> {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     }
     data.save(out)?;
-    crate::cli::print_lines([format!(
+    deer_run::output::print_lines([format!(
         "{}: {} episodes, {} steps from Minari dataset `{id}`",
         out.display(),
         data.episodes(),
@@ -34,7 +34,7 @@ pub fn export(file: &Path, id: &str) -> Result<()> {
             .map_or("unknown sources", String::as_str)
     );
     let folder = crate::envs::python::minari::export(&data, id, &description)?;
-    crate::cli::print_lines([format!(
+    deer_run::output::print_lines([format!(
         "Minari dataset `{id}`: {} episodes, {} steps in {}",
         data.episodes(),
         data.steps(),

@@ -62,7 +62,7 @@ pub fn print_side_by_side(
     shape: &[(&str, usize)],
     ours: impl Fn(usize) -> Result<f64>,
 ) -> Result<()> {
-    crate::cli::print_lines([
+    deer_run::output::print_lines([
         title,
         format!(
             "{:<8} {:>12} {:>12} {:>14}",
@@ -88,7 +88,7 @@ pub fn print_side_by_side(
                 unavailable(&e)
             ),
         };
-        crate::cli::print_lines([line])?;
+        deer_run::output::print_lines([line])?;
     }
     Ok(())
 }

@@ -56,7 +56,7 @@ pub trait Agent: Send {
 
     /// Records a transition of offline data, replayed through the run's delay process
     /// before training starts (a run's `[offline]` table,
-    /// [`crate::offline_transitions::OfflineDataSpec`]). The default records it as
+    /// `deer_run::offline_transitions::OfflineDataSpec`). The default records it as
     /// [`Agent::observe`] does; an agent that keeps offline data apart overrides it.
     fn observe_offline(&mut self, transition: &Transition<'_>) -> Result<()> {
         self.observe(transition)

@@ -1,7 +1,7 @@
 //! The spec traits: each plugin is a plain-data spec that builds its runtime object.
 //!
 //! Specs are (de)serialized with typetag under a `type` key, so a run is a TOML file of
-//! tables such as `[delay] type = "constant"  delay = 4`. Use [`crate::spec_file`] to
+//! tables such as `[delay] type = "constant"  delay = 4`. Use `deer_run::spec_file` to
 //! parse them: it checks the `type`s against the [registry](crate::registry::plugins) first, for
 //! "did you mean" errors with file positions.
 

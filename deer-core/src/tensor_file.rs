@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::error::{Error, Result};
-use crate::run_dir::RunDir;
 
 /// One array to write: its name, element type, shape and little-endian bytes.
 #[derive(Clone, Debug)]
@@ -86,7 +85,7 @@ fn content_sha256(
         hasher.update((bytes.len() as u64).to_le_bytes());
         hasher.update(bytes);
     }
-    crate::manifest::hex(&hasher.finalize())
+    crate::files::hex(&hasher.finalize())
 }
 
 /// Writes `columns` and `metadata` (which must hold a `format` entry naming the file's
@@ -118,7 +117,7 @@ pub fn write(path: &Path, columns: &[Column], metadata: &BTreeMap<String, String
         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     let bytes = with_metadata(&bytes, &metadata)
         .map_err(|why| Error::Other(format!("{}: {why}", path.display())))?;
-    RunDir::write_atomic(path, &bytes)
+    crate::files::write_atomic(path, &bytes)
 }
 
 /// The length of a safetensors file's header-size prefix, and the multiple its header is

@@ -4,13 +4,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::delay::DelayModel;
 use crate::delayed_env::{DelayedEnv, FillPolicy};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::index_env::IndexEnv;
 use crate::info_state::InfoState;
-use crate::registry::PluginKind;
-use crate::run_spec::DelaySection;
-use crate::spec::DelaySpec;
-use crate::spec_file;
 
 /// One row of a trace: env time `t`, the delay, what arrived, the information state.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,42 +39,6 @@ impl From<&InfoState> for InfoComposition {
             actions: (info.first_action_time()..info.time).collect(),
         }
     }
-}
-
-/// Parses a delay spec file: either a bare delay table (`type = "constant"  delay = 3`)
-/// or a run spec, of which only the `[delay]` table is read. Returns the model spec and
-/// its fill policy.
-pub fn parse_delay_file(text: &str, origin: &str) -> Result<(Box<dyn DelaySpec>, FillPolicy)> {
-    /// A run spec seen only through its `[delay]` table.
-    #[derive(Deserialize)]
-    struct DelayOnly {
-        delay: DelaySection,
-    }
-    let root: toml::Table = toml::from_str(text).map_err(|e| {
-        Error::spec(format!(
-            "{origin}: invalid TOML: {}",
-            e.to_string().trim_end()
-        ))
-    })?;
-    let section = if matches!(root.get("delay"), Some(toml::Value::Table(_))) {
-        spec_file::parse::<DelayOnly>(
-            text,
-            origin,
-            spec_file::SpecKind::Run,
-            &[],
-            &[(Some("delay"), PluginKind::Delay)],
-        )?
-        .delay
-    } else {
-        spec_file::parse::<DelaySection>(
-            text,
-            origin,
-            spec_file::SpecKind::Run,
-            &[],
-            &[(None, PluginKind::Delay)],
-        )?
-    };
-    Ok((section.model, section.fill))
 }
 
 /// Traces `steps` env time steps (the initial fill included) of `model` on an

@@ -207,7 +207,7 @@ impl Trajectories {
         for flags in [&self.terminated, &self.truncated] {
             hasher.update(flags.iter().map(|&f| u8::from(f)).collect::<Vec<u8>>());
         }
-        crate::manifest::hex(&hasher.finalize())
+        crate::files::hex(&hasher.finalize())
     }
 
     /// Episode `k`, if there is one.

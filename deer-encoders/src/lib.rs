@@ -25,6 +25,7 @@ pub mod mlp_padded_model;
 pub mod online_seq2seq;
 pub mod pretrain;
 pub mod pretrained_encoder;
+pub mod probe;
 pub mod seq2seq_model;
 pub mod state_normalization;
 

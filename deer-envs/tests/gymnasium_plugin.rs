@@ -4,8 +4,9 @@
 #![cfg(feature = "python")]
 #![allow(clippy::unwrap_used)]
 
-use deer_core::{Env, EnvSpec, Error, RunSpec, Step};
+use deer_core::{Env, EnvSpec, Error, Step};
 use deer_envs::python::GymnasiumSpec;
+use deer_run::RunSpec;
 
 /// The test envs' module, `tests/python/deer_test_envs.py`, by its dotted name.
 ///

@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::output::print_lines;
 use crate::spec_file::SpecKind;
 use crate::{Error, RunSpec};
+use deer_run::output::print_lines;
 
 /// Validate a spec: a run spec (parse it and build every component, without running),
 /// a dataset spec or a pretraining spec (parse and check it), or a sweep file (expand and

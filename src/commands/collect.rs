@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::flags::Quiet;
-use super::output::print_lines;
 use crate::Error;
+use deer_run::output::print_lines;
 
 /// Collect an offline dataset of undelayed episodes (random actions, a trained agent)
 /// from a dataset spec, as a safetensors trajectory file.

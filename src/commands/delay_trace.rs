@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use super::output::write_line;
 use crate::Error;
 use crate::trace;
+use deer_run::output::write_line;
 
 /// Print, per step, the delay, the received state and the information state
 /// (JSON lines) of a delay spec.

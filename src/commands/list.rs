@@ -2,8 +2,8 @@
 
 use std::process::ExitCode;
 
-use super::output::print_lines;
 use crate::registry::{self, PluginKind};
+use deer_run::output::print_lines;
 
 /// List the registered plugins by kind, with a line of doc each.
 #[derive(Debug, clap::Args)]

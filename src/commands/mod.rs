@@ -1,7 +1,7 @@
 //! The `deer` subcommands, one module each: its clap arguments and its handler
 //! (`execute`), which [`crate::cli`] dispatches to. Flags that several commands take are
-//! in [`flags`]; how commands write is in [`output`]; what the training commands share is
-//! in [`training`].
+//! in [`flags`]; what the training commands share is in [`training`]; every command writes
+//! through `deer_run::output`.
 
 pub mod bench;
 pub mod check;
@@ -11,7 +11,6 @@ pub mod env;
 pub mod flags;
 pub mod list;
 pub mod minari;
-pub mod output;
 pub mod plugin;
 pub mod pretrain;
 pub mod probe;

@@ -11,9 +11,9 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::output::print_lines;
 use crate::registry::{self, PluginKind};
 use crate::{Error, Result};
+use deer_run::output::print_lines;
 
 /// Make plugin crates.
 #[derive(Debug, clap::Args)]

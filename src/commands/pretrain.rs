@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::flags::{Quiet, Threads};
-use super::output::print_lines;
+use deer_run::output::print_lines;
 
 /// Pretrain DEER's GRU seq2seq on a dataset's info states (a pretraining spec), into a
 /// fresh folder with metrics, per-delay validation errors and the checkpoint.

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use super::flags::Threads;
-use super::output::print_lines;
-use crate::probe::Probe;
+use deer_encoders::probe::Probe;
+use deer_run::output::print_lines;
 
 /// Fit a ridge regression from each representation (DEER's encoder, DOLPS's prediction,
 /// the augmented state, the received state; or a run spec's own encoder) to the true

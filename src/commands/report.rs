@@ -36,14 +36,16 @@ impl ReportArgs {
         let normalization = self.returns.normalization()?;
         let at = self.at_step.map_or(ReturnAt::Final, ReturnAt::Step);
         let report = Report::read(&self.paths, normalization, at)?;
-        crate::cli::print_lines(report.text_lines())?;
+        deer_run::output::print_lines(report.text_lines())?;
         let out = self.out.or_else(|| match self.paths.as_slice() {
             [one] if one.join(crate::sweep::MANIFEST).is_file() => Some(one.clone()),
             _ => None,
         });
         if let Some(out) = out {
             let written = report.write(&out)?;
-            crate::cli::print_lines(written.iter().map(|p| format!("wrote {}", p.display())))?;
+            deer_run::output::print_lines(
+                written.iter().map(|p| format!("wrote {}", p.display())),
+            )?;
         }
         Ok(ExitCode::SUCCESS)
     }

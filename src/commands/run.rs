@@ -4,11 +4,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::flags::{Quiet, RunsDir, Threads};
-use super::output::{print_lines, to_stderr};
 use super::training::{report_run, train_options};
 use crate::run_dir::RunStatus;
 use crate::trainer::{self, RunOutcome, TrainOptions};
 use crate::{Error, RunSpec};
+use deer_run::output::{print_lines, to_stderr};
 
 /// Train from a run spec; without one, run the embedded default demo.
 #[derive(Debug, clap::Args)]

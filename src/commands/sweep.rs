@@ -90,10 +90,10 @@ impl SweepArgs {
         };
         match crate::report::Report::read(&paths, flags, crate::report::ReturnAt::Final) {
             Ok(report) => {
-                crate::cli::print_lines(report.text_lines())?;
+                deer_run::output::print_lines(report.text_lines())?;
                 if sweep.has_manifest() {
                     let written = report.write(&sweep.folder)?;
-                    crate::cli::print_lines(
+                    deer_run::output::print_lines(
                         written.iter().map(|p| format!("wrote {}", p.display())),
                     )?;
                 }

@@ -6,10 +6,10 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::output::{print_lines, to_stderr};
 use crate::cli::EXIT_STOPPED_AFTER;
 use crate::run_dir::RunStatus;
 use crate::trainer::{RunOutcome, TrainOptions};
+use deer_run::output::{print_lines, to_stderr};
 
 /// The options of a run into `runs_dir`: progress output unless `quiet`, stopped cleanly
 /// by Ctrl-C (see [`stop_on_ctrl_c`]) or after `stop_after` steps.

@@ -5,9 +5,10 @@
 
 use std::path::Path;
 
-use deer_core::run_dir::RunDir;
 use deer_core::tensor_file::TensorFile;
-use deer_core::{Error, Result, bounds, manifest};
+use deer_core::{Error, Result, bounds};
+use deer_run::manifest;
+use deer_run::run_dir::RunDir;
 use serde::{Deserialize, Serialize};
 
 use crate::seq2seq_model::{ModelShape, ModelSpec, Seq2SeqModel};
@@ -38,7 +39,7 @@ pub struct ModelInfo {
 
 impl ModelInfo {
     /// Writes `model` and this description into `dir` (weights last), then their hashes
-    /// ([`deer_core::manifest`]), which [`ModelInfo::load`] checks.
+    /// ([`deer_run::manifest`]), which [`ModelInfo::load`] checks.
     pub fn save(&self, model: &dyn Seq2SeqModel, dir: &Path) -> Result<()> {
         let text = toml::to_string(self)
             .map_err(|e| Error::Other(format!("cannot write the model's description: {e}")))?;

@@ -1,9 +1,9 @@
 //! The fit loop: Adam on the masked MSE, epochs with early stopping on the validation
 //! MSE, for any [`Seq2SeqModel`].
 
-use deer_core::metrics::MetricsWriter;
 use deer_core::progress::Progress;
 use deer_core::{Error, Result};
+use deer_run::metrics::MetricsWriter;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -19,14 +19,14 @@ pub struct EpochResult {
     /// The epoch, from 1.
     pub epoch: usize,
     /// The mean training loss over the epoch's batches.
-    #[serde(with = "deer_core::json_float")]
+    #[serde(with = "deer_run::json_float")]
     pub train_mse: f64,
     /// The validation MSE over all real steps.
-    #[serde(with = "deer_core::json_float")]
+    #[serde(with = "deer_run::json_float")]
     pub val_mse: f64,
     /// The validation MSE of the pairs of each delay, `[d = 1, d = 2, ...]` (NaN, written
     /// `"NaN"`, for a delay without validation pairs).
-    #[serde(with = "deer_core::json_float::vec")]
+    #[serde(with = "deer_run::json_float::vec")]
     pub val_mse_by_delay: Vec<f64>,
 }
 

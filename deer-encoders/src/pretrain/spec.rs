@@ -3,12 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use deer_core::dataset_spec::TrajectorySource;
-use deer_core::metrics::MetricsWriter;
 use deer_core::progress::Progress;
-use deer_core::run_dir::RunDir;
-use deer_core::{ArtifactStore, DatasetSpec, Error, Result, Trajectories, bounds};
+use deer_core::{ArtifactStore, Error, Result, Trajectories, bounds};
 use deer_nn::AdamSettings;
+use deer_run::DatasetSpec;
+use deer_run::dataset_spec::TrajectorySource;
+use deer_run::metrics::MetricsWriter;
+use deer_run::run_dir::RunDir;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::ModelInfo;
@@ -163,10 +164,10 @@ pub struct PretrainOutcome {
 impl PretrainSpec {
     /// Parses a pretraining spec; `origin` names the file in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
-        let spec: PretrainSpec = deer_core::spec_file::parse(
+        let spec: PretrainSpec = deer_run::spec_file::parse(
             text,
             origin,
-            deer_core::spec_file::SpecKind::Pretrain,
+            deer_run::spec_file::SpecKind::Pretrain,
             &["model", "train"],
             &[],
         )?;
