@@ -16,6 +16,7 @@ pub mod action_units;
 pub mod dats;
 pub mod dcac;
 pub mod iql;
+pub mod off_policy;
 pub mod pex;
 pub mod sac;
 

@@ -33,7 +33,7 @@ const SETTINGS: IqlSettings = IqlSettings {
     expectile: 0.7,
     beta: 3.0,
     max_weight: 1.2,
-    polyak: 0.05,
+    tau: 0.05,
     critic_lr: 1e-3,
     policy_lr: 2e-3,
     policy_schedule: Some(3),

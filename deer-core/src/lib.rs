@@ -29,6 +29,7 @@ pub mod reward_function;
 pub mod rng;
 pub mod space;
 pub mod spec;
+pub mod state_file;
 pub mod tensor_file;
 pub mod time_limit;
 pub mod trace;

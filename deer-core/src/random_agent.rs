@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Agent, AgentContext, Metrics, Transition};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::info_state::InfoState;
 use crate::space::BoxSpace;
 use crate::spec::AgentSpec;
@@ -59,16 +59,11 @@ impl Agent for RandomAgent {
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        let path = dir.join(CHECKPOINT_FILE);
-        let json = serde_json::to_string(&self.rng).map_err(|e| Error::Other(e.to_string()))?;
-        std::fs::write(&path, json).map_err(|e| Error::io(path, e))
+        crate::state_file::write(&dir.join(CHECKPOINT_FILE), &self.rng)
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
-        let path = dir.join(CHECKPOINT_FILE);
-        let json = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        self.rng = serde_json::from_str(&json)
-            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
+        self.rng = crate::state_file::read(&dir.join(CHECKPOINT_FILE))?;
         Ok(())
     }
 }

@@ -1,4 +1,6 @@
-//! [`ReplayBuffer`]: a fixed-capacity ring of transitions for off-policy agents.
+//! [`ReplayBuffer`]: a fixed-capacity ring of transitions for off-policy agents, and
+//! [`Ring`], the bookkeeping of such a ring, for agents that store other columns (DC/AC's
+//! sub-trajectory memory).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -12,13 +14,85 @@ use crate::tensor_file::{self, Column, TensorFile};
 /// The `format` metadata value of a saved buffer.
 const FORMAT: &str = "deer-replay-v1";
 
+/// Where the items of a fixed-capacity ring are: how many are held and which slot the next
+/// one overwrites. The columns are the owner's, one row per slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ring {
+    capacity: usize,
+    len: usize,
+    next: usize,
+}
+
+impl Ring {
+    /// An empty ring of `capacity` slots (at least 1; `what` names the owner's field in the
+    /// error).
+    pub fn new(capacity: usize, what: &str) -> Result<Self> {
+        if capacity == 0 {
+            return Err(Error::spec(format!("{what} must be at least 1")));
+        }
+        Ok(Self {
+            capacity,
+            len: 0,
+            next: 0,
+        })
+    }
+
+    /// A ring holding `len` items with the next going to slot `next`, as a saved one was;
+    /// `None` where no ring of `capacity` slots can be in that state.
+    pub fn restored(capacity: usize, len: usize, next: usize) -> Option<Self> {
+        let possible = if len < capacity {
+            next == len
+        } else {
+            len == capacity && next < capacity
+        };
+        possible.then_some(Self {
+            capacity,
+            len,
+            next,
+        })
+    }
+
+    /// The number of slots.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Items held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is held.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The slot the next item goes to.
+    pub fn next(&self) -> usize {
+        self.next
+    }
+
+    /// Takes the next slot for a new item (the oldest one's, when full) and returns it.
+    pub fn push(&mut self) -> usize {
+        let slot = self.next;
+        self.next = (slot + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        slot
+    }
+
+    /// The slot of the `k`-th oldest item held (`k < len`).
+    pub fn slot(&self, k: usize) -> usize {
+        (self.next + self.capacity - self.len + k) % self.capacity
+    }
+}
+
 /// A ring buffer of `(obs, action, reward, next_obs, terminated, truncated)`.
 ///
 /// Terminations and truncations are kept apart: a learner bootstraps through a
 /// truncation (the state was not terminal) but not through a termination.
 #[derive(Clone, Debug)]
 pub struct ReplayBuffer {
-    capacity: usize,
+    ring: Ring,
     obs_dim: usize,
     action_dim: usize,
     obs: Vec<f32>,
@@ -27,8 +101,6 @@ pub struct ReplayBuffer {
     rewards: Vec<f32>,
     terminated: Vec<bool>,
     truncated: Vec<bool>,
-    len: usize,
-    next: usize,
 }
 
 /// A sampled minibatch, row-major.
@@ -49,13 +121,19 @@ pub struct Batch {
 }
 
 impl ReplayBuffer {
+    /// The bytes a buffer of `capacity` transitions of these sizes holds: `obs`, `next_obs`,
+    /// the action and the reward as `f32`, the two flags as bytes (saturating, for memory
+    /// estimates of specs not yet checked).
+    pub fn bytes_for(capacity: usize, obs_dim: usize, action_dim: usize) -> u64 {
+        let row = (2 * obs_dim as u128 + action_dim as u128 + 1) * 4 + 2;
+        u64::try_from((capacity as u128).saturating_mul(row)).unwrap_or(u64::MAX)
+    }
+
     /// An empty buffer for `capacity` transitions of the given sizes.
     pub fn new(capacity: usize, obs_dim: usize, action_dim: usize) -> Result<Self> {
-        if capacity == 0 {
-            return Err(Error::spec("replay buffer capacity must be at least 1"));
-        }
+        let ring = Ring::new(capacity, "replay buffer capacity")?;
         Ok(Self {
-            capacity,
+            ring,
             obs_dim,
             action_dim,
             obs: zeros("a replay buffer", capacity, obs_dim, "observations")?,
@@ -64,24 +142,22 @@ impl ReplayBuffer {
             rewards: zeros("a replay buffer", capacity, 1, "rewards")?,
             terminated: zeros("a replay buffer", capacity, 1, "flags")?,
             truncated: zeros("a replay buffer", capacity, 1, "flags")?,
-            len: 0,
-            next: 0,
         })
     }
 
     /// Number of stored transitions.
     pub fn len(&self) -> usize {
-        self.len
+        self.ring.len()
     }
 
     /// Whether nothing is stored yet.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.ring.is_empty()
     }
 
     /// The most transitions kept; older ones are overwritten.
     pub fn capacity(&self) -> usize {
-        self.capacity
+        self.ring.capacity()
     }
 
     /// Stores one transition, overwriting the oldest when full.
@@ -109,7 +185,7 @@ impl ReplayBuffer {
                 action.len()
             )));
         }
-        let i = self.next;
+        let i = self.ring.push();
         let (o, a) = (self.obs_dim, self.action_dim);
         self.obs[i * o..(i + 1) * o].copy_from_slice(obs);
         self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
@@ -117,8 +193,6 @@ impl ReplayBuffer {
         self.rewards[i] = reward;
         self.terminated[i] = terminated;
         self.truncated[i] = truncated;
-        self.next = (i + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
         Ok(())
     }
 
@@ -146,7 +220,7 @@ impl ReplayBuffer {
             v.clear();
         }
         for _ in 0..n {
-            let i = rng.random_range(0..self.len);
+            let i = rng.random_range(0..self.ring.len());
             batch.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
             batch
                 .next_obs
@@ -169,7 +243,7 @@ impl ReplayBuffer {
     /// `next_obs`, `actions`, `rewards` as f32, `terminated`, `truncated` as u8, the
     /// sizes in the metadata), so that [`ReplayBuffer::load`] gives back this buffer.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let (n, o, a) = (self.len, self.obs_dim, self.action_dim);
+        let (n, o, a) = (self.ring.len(), self.obs_dim, self.action_dim);
         let columns = [
             Column::f32("obs", vec![n, o], &self.obs[..n * o]),
             Column::f32("next_obs", vec![n, o], &self.next_obs[..n * o]),
@@ -180,8 +254,8 @@ impl ReplayBuffer {
         ];
         let metadata = BTreeMap::from([
             ("format".to_string(), FORMAT.to_string()),
-            ("capacity".to_string(), self.capacity.to_string()),
-            ("next".to_string(), self.next.to_string()),
+            ("capacity".to_string(), self.ring.capacity().to_string()),
+            ("next".to_string(), self.ring.next().to_string()),
             ("obs_dim".to_string(), o.to_string()),
             ("action_dim".to_string(), a.to_string()),
         ]);
@@ -208,16 +282,11 @@ impl ReplayBuffer {
         }
         let next = file.number("next")?;
         let rows = file.shape("rewards")?.first().copied().unwrap_or(0);
-        let ring_ok = if rows < capacity {
-            next == rows
-        } else {
-            rows == capacity && next < capacity
-        };
-        if !ring_ok {
-            return Err(file.corrupt(&format!(
+        let ring = Ring::restored(capacity, rows, next).ok_or_else(|| {
+            file.corrupt(&format!(
                 "ring position {next} with {rows} of {capacity} rows"
-            )));
-        }
+            ))
+        })?;
         let mut buffer = Self::new(capacity, obs_dim, action_dim)?;
         file.f32s_into("obs", &[rows, obs_dim], &mut buffer.obs)?;
         file.f32s_into("next_obs", &[rows, obs_dim], &mut buffer.next_obs)?;
@@ -225,8 +294,7 @@ impl ReplayBuffer {
         file.f32s_into("rewards", &[rows], &mut buffer.rewards)?;
         file.flags_into("terminated", &[rows], &mut buffer.terminated)?;
         file.flags_into("truncated", &[rows], &mut buffer.truncated)?;
-        buffer.len = rows;
-        buffer.next = next;
+        buffer.ring = ring;
         Ok(buffer)
     }
 }

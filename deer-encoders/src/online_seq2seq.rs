@@ -261,17 +261,13 @@ impl Encoder for OnlineSeq2SeqEncoder {
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        let json = serde_json::to_vec(&self.state).map_err(|e| Error::Other(e.to_string()))?;
-        std::fs::write(dir.join(STATE_FILE), json).map_err(|e| Error::io(dir, e))?;
+        deer_core::state_file::write(&dir.join(STATE_FILE), &self.state)?;
         self.data.save(&dir.join(DATA_FILE))?;
         self.model.save(&dir.join(MODEL_FILE))
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
-        let path = dir.join(STATE_FILE);
-        let text = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        self.state = serde_json::from_slice(&text)
-            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
+        self.state = deer_core::state_file::read(&dir.join(STATE_FILE))?;
         self.data = Trajectories::load(&dir.join(DATA_FILE))?;
         let mut model = self.model.clone_model();
         model.load(&dir.join(MODEL_FILE))?;

@@ -49,21 +49,20 @@
 
 pub mod bench;
 pub mod cem;
+mod checkpoint;
 pub mod ensemble;
 pub mod model_data;
 pub mod planner;
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use deer_core::rng::derive_seed;
-use deer_core::tensor_file::{self, Column, TensorFile};
 use deer_core::{
     ActMode, Agent, AgentContext, AgentSpec, Error, InfoState, MemoryEstimate, Metrics, Result,
     Transition,
 };
+use deer_nn::Tape;
 use deer_nn::noise::{self, SeededRng};
-use deer_nn::{SliceAdam, Tape};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -411,26 +410,6 @@ impl Dats {
     }
 }
 
-/// What `dats_state.json` holds beside the tensor files.
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct State {
-    rng: SeededRng,
-    /// Each stream's CEM generator and particle generator.
-    streams: [(SeededRng, SeededRng); 2],
-    train_last_time: Option<u64>,
-    eval_last_time: Option<u64>,
-    retrainings: u64,
-    retrain_pending: bool,
-    last_figures: Option<RetrainFigures>,
-    /// Adam's step counts: each member's, then the bounds'.
-    adam_steps: Vec<u64>,
-}
-
-const MODEL_FORMAT: &str = "deer-dats-model-v1";
-const OPTIMIZER_FORMAT: &str = "deer-dats-optimizer-v1";
-const PLAN_FORMAT: &str = "deer-dats-plans-v1";
-
 impl Agent for Dats {
     fn act(&mut self, _obs: &[f32], info: &InfoState, mode: ActMode) -> Result<Vec<f32>> {
         self.check_info(info)?;
@@ -475,145 +454,10 @@ impl Agent for Dats {
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        if !self.model.is_finite() {
-            return Err(Error::Other(
-                "dats: the model diverged (a weight is not finite); no checkpoint is written \
-                 from it"
-                    .into(),
-            ));
-        }
-        deer_nn::weights::save(
-            &dir.join("dats_model.safetensors"),
-            &self.model.named(),
-            MODEL_FORMAT,
-        )?;
-        let mut columns = Vec::new();
-        let adams = self.optim.members.iter().chain([&self.optim.bounds]);
-        for (k, adam) in adams.enumerate() {
-            columns.push(Column::f32(&format!("{k}.m"), vec![adam.m.len()], &adam.m));
-            columns.push(Column::f32(&format!("{k}.v"), vec![adam.v.len()], &adam.v));
-        }
-        let meta = |format: &str| BTreeMap::from([("format".to_string(), format.to_string())]);
-        tensor_file::write(
-            &dir.join("dats_optimizer.safetensors"),
-            &columns,
-            &meta(OPTIMIZER_FORMAT),
-        )?;
-        let plans = [
-            Column::f32(
-                "train",
-                vec![self.train_stream.cem.plan().len()],
-                self.train_stream.cem.plan(),
-            ),
-            Column::f32(
-                "eval",
-                vec![self.eval_stream.cem.plan().len()],
-                self.eval_stream.cem.plan(),
-            ),
-        ];
-        tensor_file::write(
-            &dir.join("dats_plans.safetensors"),
-            &plans,
-            &meta(PLAN_FORMAT),
-        )?;
-        self.data.save(&dir.join("dats_data.safetensors"))?;
-        let state = State {
-            rng: self.rng.clone(),
-            streams: [&self.train_stream, &self.eval_stream]
-                .map(|s| (s.rng.clone(), s.noise.clone())),
-            train_last_time: self.train_stream.last_time,
-            eval_last_time: self.eval_stream.last_time,
-            retrainings: self.retrainings,
-            retrain_pending: self.retrain_pending,
-            last_figures: self.last_figures,
-            adam_steps: self
-                .optim
-                .members
-                .iter()
-                .chain([&self.optim.bounds])
-                .map(|a| a.t)
-                .collect(),
-        };
-        let path = dir.join("dats_state.json");
-        let json = serde_json::to_vec(&state).map_err(|e| Error::Other(e.to_string()))?;
-        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+        checkpoint::save(self, dir)
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
-        // Everything is read before anything is replaced.
-        let path = dir.join("dats_state.json");
-        let text = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        let state: State = serde_json::from_slice(&text)
-            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
-        let members = self.optim.members.len();
-        if state.adam_steps.len() != members + 1 {
-            return Err(Error::Other(format!(
-                "{}: corrupt checkpoint: {} Adam step counts for {members} members and the \
-                 bounds",
-                path.display(),
-                state.adam_steps.len()
-            )));
-        }
-        let mut model = self.model.clone();
-        model.set_named(&TensorFile::read(
-            &dir.join("dats_model.safetensors"),
-            MODEL_FORMAT,
-            "DATS model",
-        )?)?;
-        let file = TensorFile::read(
-            &dir.join("dats_optimizer.safetensors"),
-            OPTIMIZER_FORMAT,
-            "DATS optimizer state",
-        )?;
-        let mut adams = Vec::with_capacity(members + 1);
-        for (k, (old, &t)) in self
-            .optim
-            .members
-            .iter()
-            .chain([&self.optim.bounds])
-            .zip(&state.adam_steps)
-            .enumerate()
-        {
-            let len = old.m.len();
-            adams.push(SliceAdam {
-                m: file.finite_f32s(&format!("{k}.m"), &[len])?,
-                v: file.finite_f32s(&format!("{k}.v"), &[len])?,
-                t,
-            });
-        }
-        let plans = TensorFile::read(
-            &dir.join("dats_plans.safetensors"),
-            PLAN_FORMAT,
-            "DATS plans",
-        )?;
-        let len = self.train_stream.cem.plan().len();
-        let (mut train_cem, mut eval_cem) =
-            (self.train_stream.cem.clone(), self.eval_stream.cem.clone());
-        train_cem.set_plan(&plans.finite_f32s("train", &[len])?)?;
-        eval_cem.set_plan(&plans.finite_f32s("eval", &[len])?)?;
-        let data = ModelData::load(
-            &dir.join("dats_data.safetensors"),
-            self.state_dim,
-            self.action_dim,
-        )?;
-        let bounds = adams.pop().unwrap_or_default();
-        self.model = model;
-        self.optim = EnsembleOptimizer {
-            members: adams,
-            bounds,
-        };
-        self.data = data;
-        self.train_stream.cem = train_cem;
-        self.eval_stream.cem = eval_cem;
-        let [train, eval] = state.streams;
-        (self.train_stream.rng, self.train_stream.noise) = train;
-        (self.eval_stream.rng, self.eval_stream.noise) = eval;
-        self.train_stream.last_time = state.train_last_time;
-        self.eval_stream.last_time = state.eval_last_time;
-        self.rng = state.rng;
-        self.retrainings = state.retrainings;
-        self.retrain_pending = state.retrain_pending;
-        self.last_figures = state.last_figures;
-        Ok(())
+        checkpoint::load(self, dir)
     }
 }

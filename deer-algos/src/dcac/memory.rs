@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use deer_core::memory::zeros;
+use deer_core::replay::Ring;
 use deer_core::tensor_file::{self, Column, TensorFile};
 use deer_core::{Error, InfoState, Result};
 
@@ -66,7 +67,7 @@ pub struct WindowBatch {
 /// The stored transitions, a ring of fixed capacity.
 #[derive(Clone, Debug)]
 pub struct TrajectoryMemory {
-    capacity: usize,
+    ring: Ring,
     /// `F`, the length of an input.
     width: usize,
     /// `k`, the action slots of an input (its one-hot delay is the last `k + 1` values).
@@ -79,19 +80,15 @@ pub struct TrajectoryMemory {
     terminated: Vec<bool>,
     /// The episode's last transition (terminated or truncated): a window stops there.
     last: Vec<bool>,
-    len: usize,
-    next: usize,
 }
 
 impl TrajectoryMemory {
     /// An empty memory of `capacity` transitions of `width`-value inputs with `slots`
     /// action slots.
     pub fn new(capacity: usize, width: usize, slots: usize) -> Result<Self> {
-        if capacity == 0 {
-            return Err(Error::spec("dcac: buffer_size must be at least 1"));
-        }
+        let ring = Ring::new(capacity, "dcac: buffer_size")?;
         Ok(Self {
-            capacity,
+            ring,
             width,
             slots,
             inputs: zeros("dcac: a memory", capacity, width, "inputs")?,
@@ -100,19 +97,17 @@ impl TrajectoryMemory {
             ages: zeros("dcac: a memory", capacity, 2, "ages")?,
             terminated: zeros("dcac: a memory", capacity, 1, "flags")?,
             last: zeros("dcac: a memory", capacity, 1, "flags")?,
-            len: 0,
-            next: 0,
         })
     }
 
     /// Transitions stored.
     pub fn len(&self) -> usize {
-        self.len
+        self.ring.len()
     }
 
     /// Whether nothing is stored.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.ring.is_empty()
     }
 
     /// Stores one transition (its inputs from [`features`], the held states' ages),
@@ -136,7 +131,7 @@ impl TrajectoryMemory {
                 next_input.len()
             )));
         }
-        let i = self.next;
+        let i = self.ring.push();
         self.inputs[i * w..(i + 1) * w].copy_from_slice(input);
         self.next_inputs[i * w..(i + 1) * w].copy_from_slice(next_input);
         self.rewards[i] = reward;
@@ -144,8 +139,6 @@ impl TrajectoryMemory {
         self.ages[2 * i + 1] = next_age;
         self.terminated[i] = terminated;
         self.last[i] = last;
-        self.next = (i + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
         Ok(())
     }
 
@@ -165,18 +158,18 @@ impl TrajectoryMemory {
         rng: &mut R,
         batch: &mut WindowBatch,
     ) -> Result<()> {
-        if self.len == 0 {
+        let held = self.ring.len();
+        if held == 0 {
             return Err(Error::Other("dcac: sampling from an empty memory".into()));
         }
-        let oldest = (self.next + self.capacity - self.len) % self.capacity;
-        let starts: Vec<usize> = (0..rows).map(|_| rng.random_range(0..self.len)).collect();
+        let starts: Vec<usize> = (0..rows).map(|_| rng.random_range(0..held)).collect();
         let lengths: Vec<usize> = starts
             .iter()
             .map(|&offset| {
-                let available = self.len - offset;
+                let available = held - offset;
                 let mut steps = 1;
                 while steps < max_steps.min(available)
-                    && !self.last[(oldest + offset + steps - 1) % self.capacity]
+                    && !self.last[self.ring.slot(offset + steps - 1)]
                 {
                     steps += 1;
                 }
@@ -198,7 +191,7 @@ impl TrajectoryMemory {
         batch.terminated.clear();
         for (b, (&offset, &len)) in starts.iter().zip(&lengths).enumerate() {
             for i in 0..len {
-                let k = (oldest + offset + i) % self.capacity;
+                let k = self.ring.slot(offset + i);
                 let at = (b * (l + 1) + i) * w;
                 let input = &self.inputs[k * w..(k + 1) * w];
                 batch.inputs[at..at + w].copy_from_slice(input);
@@ -221,11 +214,9 @@ impl TrajectoryMemory {
 
     /// Writes the memory to `path`.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let n = self.len;
+        let n = self.ring.len();
         // Saved oldest first, so a load restores the order whatever the ring position.
-        let order: Vec<usize> = (0..n)
-            .map(|i| (self.next + self.capacity - n + i) % self.capacity)
-            .collect();
+        let order: Vec<usize> = (0..n).map(|i| self.ring.slot(i)).collect();
         let w = self.width;
         let gather_f32 = |v: &[f32], width: usize| -> Vec<f32> {
             order
@@ -277,8 +268,8 @@ impl TrajectoryMemory {
         memory.ages[..2 * n].copy_from_slice(&ages);
         file.flags_into("terminated", &[n], &mut memory.terminated[..n])?;
         file.flags_into("last", &[n], &mut memory.last[..n])?;
-        memory.len = n;
-        memory.next = n % capacity;
+        memory.ring = Ring::restored(capacity, n, n % capacity)
+            .ok_or_else(|| file.corrupt(&format!("{n} transitions")))?;
         Ok(memory)
     }
 }

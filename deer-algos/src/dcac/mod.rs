@@ -62,6 +62,7 @@
 //! `loss`'s tests check a batch of mixed `n` by hand.
 
 pub mod bench;
+mod checkpoint;
 pub mod loss;
 pub mod memory;
 pub mod networks;
@@ -75,10 +76,11 @@ use deer_core::{
 };
 use deer_nn::autodiff::{Adam, matrix, params, plain_device, train_device, values};
 use deer_nn::noise::{self, SeededRng};
-use deer_nn::{AdamSettings, burn};
+use deer_nn::{AdamSettings, MlpConfig, burn};
 use serde::{Deserialize, Serialize};
 
 use crate::action_units::ActionUnits;
+use crate::off_policy::OffPolicyFields;
 use loss::{InputShape, LossSettings, backup_lengths, losses};
 use memory::{TrajectoryMemory, WindowBatch, features};
 use networks::{Critics, DcacNets};
@@ -153,28 +155,18 @@ impl DcacSpec {
 impl AgentSpec for DcacSpec {
     fn validate(&self) -> Result<()> {
         let field = |name: &str| format!("dcac: {name}");
-        bounds::widths(&field("hidden"), &self.hidden)?;
-        bounds::size(
-            &field("buffer_size"),
-            self.buffer_size,
-            1,
-            bounds::MAX_CAPACITY,
-        )?;
-        bounds::size(&field("batch_size"), self.batch_size, 1, bounds::MAX_BATCH)?;
-        bounds::size(
-            &field("learning_starts"),
-            self.learning_starts,
-            0,
-            bounds::MAX_CAPACITY,
-        )?;
-        if self.learning_starts > self.buffer_size {
-            return Err(Error::spec(format!(
-                "dcac: learning_starts = {} exceeds buffer_size = {}: no update would ever run",
-                self.learning_starts, self.buffer_size
-            )));
+        OffPolicyFields {
+            agent: "dcac",
+            hidden: &self.hidden,
+            buffer_size: self.buffer_size,
+            batch_size: self.batch_size,
+            learning_starts: self.learning_starts,
+            starts_after_more: false,
+            gamma: self.gamma,
+            tau: self.tau,
+            adam: self.adam,
         }
-        bounds::probability(&field("gamma"), self.gamma)?;
-        bounds::probability(&field("tau"), self.tau)?;
+        .validate()?;
         bounds::probability(&field("actor_weight"), self.actor_weight)?;
         bounds::learning_rate(&field("learning_rate"), self.learning_rate)?;
         for (name, v) in [
@@ -188,18 +180,15 @@ impl AgentSpec for DcacSpec {
                 std::ops::Bound::Included(1e6),
             )?;
         }
-        self.adam.validate("dcac: adam")
+        Ok(())
     }
 
     fn memory(&self, ctx: &AgentContext) -> MemoryEstimate {
         let f = memory::feature_dim(ctx.obs_dim, ctx.action_space.dim(), ctx.max_delay) as u128;
         let a = ctx.action_space.dim() as u128;
         let layers = |input: u128, output: u128| {
-            let sizes: Vec<u128> = std::iter::once(input)
-                .chain(self.hidden.iter().map(|&h| h as u128))
-                .chain(std::iter::once(output))
-                .collect();
-            sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum::<u128>()
+            let size = |n: u128| usize::try_from(n).unwrap_or(usize::MAX);
+            MlpConfig::new(size(input), &self.hidden, size(output)).parameter_count()
         };
         let params = layers(f, 2 * a) + 2 * layers(f, 1);
         MemoryEstimate::new()
@@ -379,16 +368,6 @@ impl Dcac {
     }
 }
 
-/// What `dcac_state.json` holds beside the weight files.
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct State {
-    rng: SeededRng,
-}
-
-/// The `format` tag of DC/AC's weight files.
-const WEIGHTS: &str = "deer-dcac-v1";
-
 impl Agent for Dcac {
     fn act(&mut self, _obs: &[f32], info: &InfoState, mode: ActMode) -> Result<Vec<f32>> {
         self.check_info(info)?;
@@ -463,44 +442,10 @@ impl Agent for Dcac {
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        params::save(&self.nets, &dir.join("dcac.safetensors"), WEIGHTS)?;
-        params::save(
-            &self.targets,
-            &dir.join("dcac_target_critics.safetensors"),
-            WEIGHTS,
-        )?;
-        self.adam.save(&dir.join("dcac_adam.safetensors"))?;
-        self.memory.save(&dir.join("dcac_memory.safetensors"))?;
-        let path = dir.join("dcac_state.json");
-        let json = serde_json::to_vec(&State {
-            rng: self.rng.clone(),
-        })
-        .map_err(|e| Error::Other(e.to_string()))?;
-        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+        checkpoint::save(self, dir)
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
-        // Everything is read before anything is replaced.
-        let path = dir.join("dcac_state.json");
-        let text = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        let state: State = serde_json::from_slice(&text)
-            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
-        let nets = params::load(self.nets.clone(), &dir.join("dcac.safetensors"), WEIGHTS)?;
-        let targets = params::load(
-            self.targets.clone(),
-            &dir.join("dcac_target_critics.safetensors"),
-            WEIGHTS,
-        )?;
-        let mut adam = Adam::new(self.spec.adam);
-        adam.load(&dir.join("dcac_adam.safetensors"))?;
-        let memory = TrajectoryMemory::load(
-            &dir.join("dcac_memory.safetensors"),
-            self.spec.buffer_size,
-            self.shape.width(),
-            self.shape.slots,
-        )?;
-        (self.nets, self.targets, self.adam, self.memory) = (nets, targets, adam, memory);
-        self.rng = state.rng;
-        Ok(())
+        checkpoint::load(self, dir)
     }
 }

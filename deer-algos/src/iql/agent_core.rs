@@ -6,7 +6,7 @@ use std::path::Path;
 
 use deer_core::progress::Progress;
 use deer_core::replay::{Batch, ReplayBuffer};
-use deer_core::{AgentContext, Error, Metrics, OfflineStage, Result, Transition};
+use deer_core::{AgentContext, Error, Metrics, OfflineStage, Result, Transition, state_file};
 use deer_nn::autodiff::{Adam, matrix, params, plain_device};
 use deer_nn::burn;
 use deer_nn::noise::{self, SeededRng};
@@ -48,7 +48,9 @@ struct StageKey<'a> {
     beta: f64,
     max_weight: f64,
     learning_rate: f64,
-    polyak: f64,
+    /// Named as when the field was `polyak`, so stages cached before are found again.
+    #[serde(rename = "polyak")]
+    tau: f64,
     batch_size: usize,
     offline_steps: u64,
     adam: deer_nn::AdamSettings,
@@ -191,7 +193,7 @@ impl IqlCore {
             beta: s.beta,
             max_weight: s.max_weight,
             learning_rate: s.learning_rate,
-            polyak: s.polyak,
+            tau: s.tau,
             batch_size: s.batch_size,
             offline_steps: s.offline_steps,
             adam: s.adam,
@@ -328,22 +330,19 @@ impl IqlCore {
         l.v_adam.save(&dir.join("iql_v_adam.safetensors"))?;
         self.offline.save(&dir.join("iql_offline.safetensors"))?;
         self.online.save(&dir.join("iql_online.safetensors"))?;
-        let path = dir.join("iql_state.json");
-        let json = serde_json::to_vec(&State {
-            rng: self.rng.clone(),
-            offline_done: self.offline_done,
-            policy_schedule: l.settings().policy_schedule,
-        })
-        .map_err(|e| Error::Other(e.to_string()))?;
-        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+        state_file::write(
+            &dir.join("iql_state.json"),
+            &State {
+                rng: self.rng.clone(),
+                offline_done: self.offline_done,
+                policy_schedule: l.settings().policy_schedule,
+            },
+        )
     }
 
     /// Restores what [`IqlCore::save`] wrote; everything is read before anything changes.
     pub fn load(&mut self, dir: &Path) -> Result<()> {
-        let path = dir.join("iql_state.json");
-        let text = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        let state: State = serde_json::from_slice(&text)
-            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
+        let state: State = state_file::read(&dir.join("iql_state.json"))?;
         let adam = |name: &str| -> Result<Adam> {
             let mut a = Adam::new(self.spec.adam);
             a.load(&dir.join(name))?;

@@ -36,8 +36,8 @@ pub struct IqlSettings {
     pub beta: f64,
     /// The largest advantage weight.
     pub max_weight: f64,
-    /// Polyak factor α of the target critics.
-    pub polyak: f64,
+    /// Polyak factor τ of the target critics.
+    pub tau: f64,
     /// The critics' and the value's learning rate.
     pub critic_lr: f64,
     /// The policy's learning rate at the schedule's start.
@@ -226,7 +226,7 @@ impl IqlLearner {
         let critic = finite("critic", scalar(critic_loss.clone())?)?;
         let grads = critic_loss.backward();
         self.q = self.q_adam.step(self.q.clone(), &grads, s.critic_lr)?;
-        self.q_target = params::polyak(self.q_target.clone(), &self.q.valid(), s.polyak as f32)?;
+        self.q_target = params::polyak(self.q_target.clone(), &self.q.valid(), s.tau as f32)?;
         Ok(CriticSteps {
             value,
             critic,

@@ -50,16 +50,17 @@ pub mod networks;
 use std::path::Path;
 
 use burn::module::Module;
-use deer_core::replay::Batch;
+use deer_core::replay::{Batch, ReplayBuffer};
 use deer_core::{
     ActMode, Agent, AgentContext, AgentSpec, InfoState, MemoryEstimate, Metrics, OfflineStage,
     Result, Transition, bounds,
 };
 use deer_nn::autodiff::values;
 use deer_nn::noise;
-use deer_nn::{AdamSettings, burn};
+use deer_nn::{AdamSettings, MlpConfig, burn};
 use serde::{Deserialize, Serialize};
 
+use crate::off_policy::OffPolicyFields;
 use agent_core::IqlCore;
 use learner::{IqlLosses, IqlSettings};
 
@@ -82,8 +83,10 @@ pub struct IqlSpec {
     pub max_weight: f64,
     /// Adam's learning rate of every network (PEX `learning_rate`: 3e-4).
     pub learning_rate: f64,
-    /// Polyak factor of the target critics (PEX `target_update_rate`: 0.005).
-    pub polyak: f64,
+    /// Polyak factor of the target critics, `tau` as every agent names it (PEX
+    /// `target_update_rate`: 0.005; `polyak`, its name before, is still read).
+    #[serde(alias = "polyak")]
+    pub tau: f64,
     /// Rows per update (PEX `batch_size`: 256).
     pub batch_size: usize,
     /// Offline updates before the first step (PEX `num_steps`: 1 000 001, also the period
@@ -113,7 +116,7 @@ impl Default for IqlSpec {
             beta: 10.0,
             max_weight: 100.0,
             learning_rate: 3e-4,
-            polyak: 0.005,
+            tau: 0.005,
             batch_size: 256,
             offline_steps: 1_000_001,
             offline_batch_size: 128,
@@ -134,7 +137,7 @@ impl IqlSpec {
             expectile: self.expectile,
             beta: self.beta,
             max_weight: self.max_weight,
-            polyak: self.polyak,
+            tau: self.tau,
             critic_lr: self.learning_rate,
             policy_lr: self.learning_rate,
             policy_schedule: Some(self.offline_steps),
@@ -145,9 +148,18 @@ impl IqlSpec {
     /// Checks the fields; `agent` names the table in errors (`iql`, `pex: iql`).
     pub fn validate_as(&self, agent: &str) -> Result<()> {
         let field = |name: &str| format!("{agent}: {name}");
-        bounds::widths(&field("hidden"), &self.hidden)?;
-        bounds::probability(&field("gamma"), self.gamma)?;
-        bounds::probability(&field("polyak"), self.polyak)?;
+        OffPolicyFields {
+            agent,
+            hidden: &self.hidden,
+            buffer_size: self.buffer_size,
+            batch_size: self.batch_size,
+            learning_starts: self.learning_starts,
+            starts_after_more: true,
+            gamma: self.gamma,
+            tau: self.tau,
+            adam: self.adam,
+        }
+        .validate()?;
         bounds::real(
             &field("expectile"),
             self.expectile,
@@ -166,7 +178,6 @@ impl IqlSpec {
             )?;
         }
         bounds::learning_rate(&field("learning_rate"), self.learning_rate)?;
-        bounds::size(&field("batch_size"), self.batch_size, 1, bounds::MAX_BATCH)?;
         bounds::size(
             &field("offline_batch_size"),
             self.offline_batch_size,
@@ -174,36 +185,23 @@ impl IqlSpec {
             self.batch_size,
         )?;
         bounds::count(&field("offline_steps"), self.offline_steps, 1)?;
-        for (name, v) in [
-            ("buffer_size", self.buffer_size),
-            ("offline_buffer_size", self.offline_buffer_size),
-        ] {
-            bounds::size(&field(name), v, 1, bounds::MAX_CAPACITY)?;
-        }
-        // Updates start once the online buffer holds more than learning_starts, so it must
-        // stay below what the buffer can hold.
         bounds::size(
-            &field("learning_starts"),
-            self.learning_starts,
-            0,
-            self.buffer_size.saturating_sub(1),
-        )?;
-        self.adam.validate(&field("adam"))
+            &field("offline_buffer_size"),
+            self.offline_buffer_size,
+            1,
+            bounds::MAX_CAPACITY,
+        )
     }
 
     /// The memory of the networks, both buffers and a batch.
     pub fn memory_as(&self, agent: &str, ctx: &AgentContext, policies: u128) -> MemoryEstimate {
         let (f, a) = (ctx.obs_dim as u128, ctx.action_space.dim() as u128);
         let layers = |input: u128, output: u128| {
-            let sizes: Vec<u128> = std::iter::once(input)
-                .chain(self.hidden.iter().map(|&h| h as u128))
-                .chain(std::iter::once(output))
-                .collect();
-            sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum::<u128>()
+            let size = |n: u128| usize::try_from(n).unwrap_or(usize::MAX);
+            MlpConfig::new(size(input), &self.hidden, size(output)).parameter_count()
         };
         let row = 2 * f + a + 3;
-        let bytes =
-            |n: usize| u64::try_from((n as u128).saturating_mul(row * 4)).unwrap_or(u64::MAX);
+        let bytes = |n: usize| ReplayBuffer::bytes_for(n, ctx.obs_dim, ctx.action_space.dim());
         MemoryEstimate::new()
             .bytes(
                 format!("the online buffer ({agent}: buffer_size)"),

@@ -9,6 +9,7 @@ use burn::prelude::*;
 use burn::tensor::activation::tanh;
 use deer_nn::MlpConfig;
 use deer_nn::autodiff::Mlp;
+pub use deer_nn::autodiff::TwinQ;
 use deer_nn::burn;
 use rand::Rng;
 
@@ -68,50 +69,6 @@ impl GaussianPolicy {
         let log_std = self.log_std.val().clamp(lo, hi).unsqueeze_dim::<2>(0);
         let z = (a - self.mean(x)) / log_std.clone().exp();
         (z.square().mul_scalar(-0.5) - log_std - HALF_LOG_TWO_PI).sum_dim(1)
-    }
-}
-
-/// The twin action values `Q_1(x, a)`, `Q_2(x, a)` on the features and the action side by
-/// side.
-#[derive(Module, Debug)]
-pub struct TwinQ {
-    /// `Q_1`.
-    pub q1: Mlp,
-    /// `Q_2`.
-    pub q2: Mlp,
-}
-
-impl TwinQ {
-    /// Twin critics for `input`-value features and `actions`-d actions (`Q_1`, then `Q_2`
-    /// drawn from `rng`).
-    pub fn init<R: Rng + ?Sized>(
-        input: usize,
-        hidden: &[usize],
-        actions: usize,
-        rng: &mut R,
-        device: &Device,
-    ) -> Self {
-        let config = MlpConfig {
-            input: input + actions,
-            hidden: hidden.to_vec(),
-            output: 1,
-        };
-        Self {
-            q1: Mlp::init(&config, rng, device),
-            q2: Mlp::init(&config, rng, device),
-        }
-    }
-
-    /// `(Q_1(x, a), Q_2(x, a))`, `[B, 1]` each.
-    pub fn both(&self, x: Tensor<2>, a: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
-        let xa = Tensor::cat(vec![x, a], 1);
-        (self.q1.forward(xa.clone()), self.q2.forward(xa))
-    }
-
-    /// `min(Q_1, Q_2)(x, a)`, `[B, 1]`.
-    pub fn min(&self, x: Tensor<2>, a: Tensor<2>) -> Tensor<2> {
-        let (q1, q2) = self.both(x, a);
-        q1.min_pair(q2)
     }
 }
 

@@ -12,7 +12,7 @@ use std::path::Path;
 
 use deer_core::replay::ReplayBuffer;
 use deer_core::tensor_file::{self, Column, TensorFile};
-use deer_core::{Error, Result};
+use deer_core::{Error, Result, state_file};
 use deer_nn::weights::NamedTensor;
 use deer_nn::{ScalarAdam, SliceAdam};
 use rand_chacha::ChaCha8Rng;
@@ -94,9 +94,7 @@ pub(super) fn save(sac: &Sac, dir: &Path) -> Result<()> {
         rng: sac.rng.clone(),
         last_actor_losses: sac.last_actor_losses,
     };
-    let path = dir.join(STATE_FILE);
-    let json = serde_json::to_vec(&state).map_err(|e| Error::Other(e.to_string()))?;
-    std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+    state_file::write(&dir.join(STATE_FILE), &state)
 }
 
 /// Writes named arrays as a safetensors file (in PyTorch's layout).
@@ -107,10 +105,7 @@ fn write_weights(path: &Path, tensors: &[NamedTensor]) -> Result<()> {
 /// Restores what [`save`] wrote into `sac`, which was built from the same spec and sizes.
 /// Nothing is changed unless every file reads.
 pub(super) fn load(sac: &mut Sac, dir: &Path) -> Result<()> {
-    let path = dir.join(STATE_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let state: ScalarState = serde_json::from_str(&text)
-        .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
+    let state: ScalarState = state_file::read(&dir.join(STATE_FILE))?;
     let buffer = ReplayBuffer::load(
         &dir.join(REPLAY_FILE),
         sac.spec.buffer_size,

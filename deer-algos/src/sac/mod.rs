@@ -18,7 +18,7 @@ use deer_core::replay::{Batch, ReplayBuffer};
 use std::ops::Bound::{Excluded, Unbounded};
 
 use deer_core::{AgentSpec, Error, InfoState, MemoryEstimate, Result, bounds};
-use deer_nn::{AdamSettings, ScalarAdam, SliceAdam};
+use deer_nn::{AdamSettings, MlpConfig, ScalarAdam, SliceAdam};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use networks::{Actor, TwinCritic};
 
 use crate::action_units::ActionUnits;
+use crate::off_policy::OffPolicyFields;
 
 /// SAC's hyperparameters. Defaults are CleanRL's `sac_continuous_action.py` (v1.0) unless a
 /// field says otherwise.
@@ -87,12 +88,7 @@ impl SacSpec {
     /// The parameters of the actor and of one critic for `obs_dim` inputs and
     /// `action_dim` actions (the actor has a mean and a log-std head).
     fn parameter_counts(&self, obs_dim: usize, action_dim: usize) -> (u128, u128) {
-        let mlp = |inputs: usize, outputs: usize| {
-            let mut widths = vec![inputs as u128];
-            widths.extend(self.hidden.iter().map(|&h| h as u128));
-            widths.push(outputs as u128);
-            widths.windows(2).map(|w| w[0] * w[1] + w[1]).sum::<u128>()
-        };
+        let mlp = |inputs, outputs| MlpConfig::new(inputs, &self.hidden, outputs).parameter_count();
         (mlp(obs_dim, 2 * action_dim), mlp(obs_dim + action_dim, 1))
     }
 }
@@ -101,38 +97,26 @@ impl SacSpec {
 impl AgentSpec for SacSpec {
     fn validate(&self) -> Result<()> {
         let field = |name: &str| format!("sac: {name}");
-        bounds::widths(&field("hidden"), &self.hidden)?;
-        bounds::size(
-            &field("buffer_size"),
-            self.buffer_size,
-            1,
-            bounds::MAX_CAPACITY,
-        )?;
-        bounds::size(&field("batch_size"), self.batch_size, 1, bounds::MAX_BATCH)?;
-        bounds::size(
-            &field("learning_starts"),
-            self.learning_starts,
-            0,
-            bounds::MAX_CAPACITY,
-        )?;
-        if self.learning_starts > self.buffer_size {
-            return Err(Error::spec(format!(
-                "sac: learning_starts = {} exceeds buffer_size = {}: the buffer never holds \
-                 that many transitions, so no update would ever run",
-                self.learning_starts, self.buffer_size
-            )));
+        OffPolicyFields {
+            agent: "sac",
+            hidden: &self.hidden,
+            buffer_size: self.buffer_size,
+            batch_size: self.batch_size,
+            learning_starts: self.learning_starts,
+            starts_after_more: false,
+            gamma: self.gamma,
+            tau: self.tau,
+            adam: self.adam,
         }
+        .validate()?;
         for (name, v) in [
             ("policy_frequency", self.policy_frequency),
             ("target_network_frequency", self.target_network_frequency),
         ] {
             bounds::size(&field(name), v, 1, MAX_FREQUENCY)?;
         }
-        bounds::probability(&field("gamma"), self.gamma)?;
-        bounds::probability(&field("tau"), self.tau)?;
         bounds::learning_rate(&field("policy_lr"), self.policy_lr)?;
         bounds::learning_rate(&field("q_lr"), self.q_lr)?;
-        self.adam.validate(&field("adam"))?;
         if !self.autotune {
             bounds::real(&field("alpha"), self.alpha, Excluded(0.0), Unbounded).map_err(|e| {
                 Error::spec(format!(
@@ -149,11 +133,9 @@ impl AgentSpec for SacSpec {
         let (actor, critic) = self.parameter_counts(ctx.obs_dim, ctx.action_space.dim());
         let widest = self.hidden.iter().map(|&h| h as u128).sum::<u128>() + o + a;
         MemoryEstimate::new()
-            // obs, next_obs, action and reward as f32, two flags as bytes.
             .bytes(
                 "the replay buffer (sac: buffer_size)",
-                u64::try_from((self.buffer_size as u128).saturating_mul((2 * o + a + 1) * 4 + 2))
-                    .unwrap_or(u64::MAX),
+                ReplayBuffer::bytes_for(self.buffer_size, ctx.obs_dim, ctx.action_space.dim()),
             )
             // Weights, gradients and Adam's two moments; the target critics.
             .floats(

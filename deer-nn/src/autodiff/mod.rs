@@ -6,6 +6,7 @@
 //! * [`Adam`]: PyTorch's Adam, with a state that saves and loads.
 //! * [`params`]: parameters as flat vectors and named arrays; [`params::polyak`]
 //!   (target networks); [`params::save`] / [`params::load`] in [`crate::weights`]' format.
+//! * [`TwinQ`]: the twin action values of the off-policy agents.
 //! * [`tensor`]: the devices ([`train_device`] with autodiff, [`plain_device`] without) and
 //!   conversions between `Vec<f32>` and tensors.
 //!
@@ -18,7 +19,9 @@ pub mod adam;
 pub mod mlp;
 pub mod params;
 pub mod tensor;
+pub mod twin_q;
 
 pub use adam::Adam;
 pub use mlp::{Mlp, linear, xavier_linear};
 pub use tensor::{matrix, plain_device, train_device, values};
+pub use twin_q::TwinQ;

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use deer_core::agent::Metrics;
-use deer_core::{Agent, Encoder, Error, Result, files};
+use deer_core::{Agent, Encoder, Error, Result, files, state_file};
 use serde::{Deserialize, Serialize};
 
 use super::ENCODER_DIR;
@@ -191,10 +191,7 @@ pub(crate) fn verify_checkpoint(checkpoint: &Path, spec: &RunSpec) -> Result<()>
 }
 
 pub(super) fn read_trainer_state(checkpoint: &Path) -> Result<TrainerState> {
-    let path = checkpoint.join(TRAINER_STATE_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    serde_json::from_str(&text)
-        .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))
+    state_file::read(&checkpoint.join(TRAINER_STATE_FILE))
 }
 
 /// Writes the checkpoint (agent, encoder, the trainer's counters, the resolved spec, and

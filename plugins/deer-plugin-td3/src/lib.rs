@@ -28,7 +28,8 @@ use burn::module::Module;
 use burn::prelude::*;
 use burn::tensor::activation::tanh;
 use deer::algos::action_units::ActionUnits;
-use deer::nn::autodiff::{Adam, Mlp, matrix, params, plain_device, train_device, values};
+use deer::algos::off_policy::OffPolicyFields;
+use deer::nn::autodiff::{Adam, Mlp, TwinQ, matrix, params, plain_device, train_device, values};
 use deer::nn::burn;
 use deer::nn::noise::{self, SeededRng};
 use deer::nn::{AdamSettings, MlpConfig};
@@ -94,35 +95,25 @@ impl Default for Td3Spec {
 impl AgentSpec for Td3Spec {
     fn validate(&self) -> Result<()> {
         let field = |name: &str| format!("td3: {name}");
-        bounds::widths(&field("hidden"), &self.hidden)?;
-        bounds::size(
-            &field("buffer_size"),
-            self.buffer_size,
-            1,
-            bounds::MAX_CAPACITY,
-        )?;
-        bounds::size(&field("batch_size"), self.batch_size, 1, bounds::MAX_BATCH)?;
-        bounds::size(
-            &field("learning_starts"),
-            self.learning_starts,
-            0,
-            bounds::MAX_CAPACITY,
-        )?;
-        if self.learning_starts > self.buffer_size {
-            return Err(Error::spec(format!(
-                "td3: learning_starts = {} exceeds buffer_size = {}: the buffer never holds \
-                 that many transitions, so no update would ever run",
-                self.learning_starts, self.buffer_size
-            )));
+        // The fields every off-policy agent has, checked as deer's own agents check them.
+        OffPolicyFields {
+            agent: "td3",
+            hidden: &self.hidden,
+            buffer_size: self.buffer_size,
+            batch_size: self.batch_size,
+            learning_starts: self.learning_starts,
+            starts_after_more: false,
+            gamma: self.gamma,
+            tau: self.tau,
+            adam: self.adam,
         }
+        .validate()?;
         bounds::size(
             &field("policy_frequency"),
             self.policy_frequency,
             1,
             1 << 20,
         )?;
-        bounds::probability(&field("gamma"), self.gamma)?;
-        bounds::probability(&field("tau"), self.tau)?;
         bounds::learning_rate(&field("learning_rate"), self.learning_rate)?;
         for (name, v) in [
             ("policy_noise", self.policy_noise),
@@ -136,24 +127,17 @@ impl AgentSpec for Td3Spec {
                 std::ops::Bound::Included(1e6),
             )?;
         }
-        self.adam.validate("td3: adam")
+        Ok(())
     }
 
     fn memory(&self, ctx: &AgentContext) -> MemoryEstimate {
-        let (o, a) = (ctx.obs_dim as u128, ctx.action_space.dim() as u128);
-        let layers = |input: u128, output: u128| {
-            let sizes: Vec<u128> = std::iter::once(input)
-                .chain(self.hidden.iter().map(|&h| h as u128))
-                .chain(std::iter::once(output))
-                .collect();
-            sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum::<u128>()
-        };
+        let (o, a) = (ctx.obs_dim, ctx.action_space.dim());
+        let layers = |input, output| MlpConfig::new(input, &self.hidden, output).parameter_count();
         let params = layers(o, a) + 2 * layers(o + a, 1);
         MemoryEstimate::new()
             .bytes(
                 "the replay buffer (td3: buffer_size)",
-                u64::try_from((self.buffer_size as u128).saturating_mul((2 * o + a + 1) * 4 + 2))
-                    .unwrap_or(u64::MAX),
+                ReplayBuffer::bytes_for(self.buffer_size, o, a),
             )
             // Online, target, gradients and Adam's two moments.
             .floats("the networks (td3: hidden)", params.saturating_mul(5))
@@ -170,23 +154,6 @@ deer::register_plugin!(
     "td3",
     "TD3 (Fujimoto et al. 2018), CleanRL's defaults, on deer-nn's autodiff path (plugin)"
 );
-
-/// The twin critics, one module so that one Adam steps both (as CleanRL's `q_optimizer`).
-#[derive(Module, Debug)]
-pub struct TwinQ {
-    /// `Q_1`, `[obs ⊕ action] → 1`.
-    pub q1: Mlp,
-    /// `Q_2`.
-    pub q2: Mlp,
-}
-
-impl TwinQ {
-    /// `(Q_1(s, a), Q_2(s, a))`, each `[batch, 1]`.
-    pub fn forward(&self, obs: Tensor<2>, action: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
-        let x = Tensor::cat(vec![obs, action], 1);
-        (self.q1.forward(x.clone()), self.q2.forward(x))
-    }
-}
 
 /// The TD3 agent.
 pub struct Td3 {
@@ -308,7 +275,7 @@ impl Td3 {
             + smoothing)
             .max_pair(self.per_action(&self.low, n, &plain))
             .min_pair(self.per_action(&self.high, n, &plain));
-        let (t1, t2) = self.critic_target.valid().forward(next_obs, next_action);
+        let (t1, t2) = self.critic_target.valid().both(next_obs, next_action);
         let not_done: Vec<f32> = batch.terminated.iter().map(|d| 1.0 - d).collect();
         let y = matrix(batch.rewards.clone(), n, 1, &plain)
             + matrix(not_done, n, 1, &plain) * t1.min_pair(t2).mul_scalar(self.spec.gamma as f32);
@@ -317,7 +284,7 @@ impl Td3 {
         let obs = matrix(batch.obs.clone(), n, o, &train);
         let (q1, q2) = self
             .critic
-            .forward(obs, matrix(batch.actions.clone(), n, a, &train));
+            .both(obs, matrix(batch.actions.clone(), n, a, &train));
         Ok(((q1 - y.clone()).square().mean(), (q2 - y).square().mean()))
     }
 
@@ -488,17 +455,12 @@ impl Agent for Td3 {
             rng: self.rng.clone(),
             updates: self.updates,
         };
-        let path = dir.join("td3_state.json");
-        let json = serde_json::to_vec(&state).map_err(|e| Error::Other(e.to_string()))?;
-        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+        deer::state_file::write(&dir.join("td3_state.json"), &state)
     }
 
     fn load(&mut self, dir: &Path) -> Result<()> {
         // Everything is read before anything is replaced.
-        let path = dir.join("td3_state.json");
-        let text = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        let state: State = serde_json::from_slice(&text)
-            .map_err(|e| Error::Other(format!("{}: corrupt checkpoint: {e}", path.display())))?;
+        let state: State = deer::state_file::read(&dir.join("td3_state.json"))?;
         let actor = params::load(self.actor.clone(), &dir.join("actor.safetensors"), WEIGHTS)?;
         let actor_target = params::load(
             self.actor.clone(),
