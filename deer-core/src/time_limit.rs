@@ -27,11 +27,6 @@ impl<E: Env> TimeLimit<E> {
     pub fn inner(&self) -> &E {
         &self.inner
     }
-
-    /// The wrapped environment, mutably.
-    pub fn inner_mut(&mut self) -> &mut E {
-        &mut self.inner
-    }
 }
 
 impl<E: Env> Env for TimeLimit<E> {

@@ -14,7 +14,8 @@
 //! [`autodiff_batch`]'s helpers, [`pretrain`] (`deer pretrain`, for any model), and
 //! [`info_state_dataset`] (the supervised pairs, optionally standardised by
 //! [`state_normalization`]). The networks themselves are in
-//! `deer-nn`.
+//! `deer-nn`. [`probe`] is `deer probe`'s engine: how much of the true current state each
+//! representation carries.
 
 pub mod augmented;
 pub mod autodiff_batch;
@@ -28,6 +29,16 @@ pub mod pretrained_encoder;
 pub mod probe;
 pub mod seq2seq_model;
 pub mod state_normalization;
+
+/// The network toolkit's path before it became a crate of its own (`deer-nn`, reached as
+/// `deer::nn`): kept so that plugins written against it still build (CHANGELOG.md).
+#[deprecated(
+    since = "0.1.0",
+    note = "the network toolkit is `deer::nn` (the deer-nn crate)"
+)]
+pub mod nn {
+    pub use deer_nn::*;
+}
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};
 pub use online_seq2seq::OnlineSeq2SeqSpec;

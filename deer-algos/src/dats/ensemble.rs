@@ -275,11 +275,6 @@ impl ProbabilisticEnsemble {
         self.output
     }
 
-    /// `max_lv` then `min_lv`.
-    pub fn logvar_bounds(&self) -> &[f32] {
-        &self.bounds
-    }
-
     /// Sets the input statistics to the mean and the population standard deviation of
     /// each column of `inputs` (`[rows, input]`), a deviation below 1e-12 counting as 1
     /// (PETS's `TensorStandardScaler.fit`, refit before each retraining).

@@ -272,11 +272,6 @@ impl Dats {
         &self.data
     }
 
-    /// Where the planner's rewards come from.
-    pub fn reward_source(&self) -> &RewardSource {
-        &self.reward
-    }
-
     fn check_info(&self, info: &InfoState) -> Result<()> {
         if info.state.len() != self.state_dim || info.action_dim != self.action_dim {
             return Err(Error::Space(format!(
