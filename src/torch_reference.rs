@@ -29,19 +29,26 @@ pub fn median_micros(python: &str, script: &str, args: &[String]) -> Result<f64>
         .ok_or_else(|| Error::Other(format!("the PyTorch script printed no median: {line}")))
 }
 
-/// Flags `--name value` for a script's argument parser.
-pub fn flags(pairs: &[(&str, usize)]) -> Vec<String> {
+/// Arguments `--name value` for a reference script's argument parser.
+pub fn script_args(pairs: &[(&str, usize)]) -> Vec<String> {
     pairs
         .iter()
         .flat_map(|(name, value)| [format!("--{name}"), value.to_string()])
         .collect()
 }
 
-/// The arguments of a reference script's benchmark mode: `--bench`, then the flags.
-pub fn bench_flags(pairs: &[(&str, usize)]) -> Vec<String> {
+/// The arguments of a reference script's benchmark mode: `--bench`, then
+/// [`script_args`].
+pub fn bench_mode_args(pairs: &[(&str, usize)]) -> Vec<String> {
     std::iter::once("--bench".to_string())
-        .chain(flags(pairs))
+        .chain(script_args(pairs))
         .collect()
+}
+
+/// [`script_args`]' name before (CHANGELOG.md).
+#[deprecated(since = "0.1.0", note = "renamed `script_args`")]
+pub fn flags(pairs: &[(&str, usize)]) -> Vec<String> {
+    script_args(pairs)
 }
 
 /// What a benchmark's row says in place of PyTorch's figures when its script could not
@@ -73,7 +80,7 @@ pub fn print_side_by_side(
         let mine = ours(threads)?;
         let mut pairs = vec![("threads", threads), ("repeats", repeats)];
         pairs.extend_from_slice(shape);
-        let line = match median_micros(torch_python, script, &bench_flags(&pairs)) {
+        let line = match median_micros(torch_python, script, &bench_mode_args(&pairs)) {
             Ok(theirs) => format!(
                 "{threads:<8} {:>12.2} {:>12.2} {:>13.2}x",
                 mine / 1e3,

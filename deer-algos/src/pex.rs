@@ -49,7 +49,7 @@ use deer_nn::noise;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::iql::agent_core::IqlCore;
+use crate::iql::iql_core::IqlCore;
 use crate::iql::learner::advantage_weight;
 use crate::iql::networks::{GaussianPolicy, TwinQ, ValueNet};
 use crate::iql::{IqlSpec, update_metrics};

@@ -9,8 +9,8 @@
 use std::path::{Path, PathBuf};
 
 use deer_algos::dcac::loss::{InputShape, LossSettings, backup_lengths, losses};
-use deer_algos::dcac::memory::WindowBatch;
 use deer_algos::dcac::networks::DcacNets;
+use deer_algos::dcac::replay::WindowBatch;
 use deer_nn::autodiff::{params, train_device, values};
 use deer_nn::burn::module::Module;
 use deer_nn::fixture::{Fixture, assert_close};

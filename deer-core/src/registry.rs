@@ -103,14 +103,21 @@ pub fn names(kind: PluginKind) -> Vec<&'static str> {
         .collect()
 }
 
-/// The candidate closest to `name`, if one is close enough to be a likely typo.
+/// The candidate closest to `name`, if one is close enough to be a likely typo: one edit
+/// away for a name of two letters or more (a letter wrong, missing or extra, or two
+/// neighbours swapped), or similar by
+/// Jaro–Winkler (at least 0.8). The edit rule is what short names need: Jaro–Winkler's
+/// matching window is too narrow for them (`tua` and `tau` score 0.56).
 pub fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
     candidates
         .into_iter()
-        .map(|c| (strsim::jaro_winkler(name, c), c))
-        .filter(|(score, _)| *score >= 0.8)
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, c)| c)
+        .map(|c| {
+            let one_edit = name.chars().count() >= 2 && strsim::osa_distance(name, c) <= 1;
+            (one_edit, strsim::jaro_winkler(name, c), c)
+        })
+        .filter(|&(one_edit, score, _)| one_edit || score >= 0.8)
+        .max_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)))
+        .map(|(_, _, c)| c)
 }
 
 /// `Ok` when `name` is a registered plugin of `kind`, else the message
@@ -134,6 +141,16 @@ pub fn check_known(kind: PluginKind, name: &str) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn short_names_one_edit_away_get_a_suggestion() {
+        let fields = ["hidden", "gamma", "tau", "q_lr", "alpha"];
+        assert_eq!(suggest("tua", fields), Some("tau"));
+        assert_eq!(suggest("ta", fields), Some("tau"));
+        assert_eq!(suggest("q_l", fields), Some("q_lr"));
+        assert_eq!(suggest("xyz", fields), None);
+        assert_eq!(suggest("x", ["d", "mu"]), None);
+    }
 
     #[test]
     fn unknown_names_get_a_suggestion_and_the_known_list() {

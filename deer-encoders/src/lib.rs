@@ -3,7 +3,7 @@
 //!
 //! * `augmented` ([`augmented`]): the augmented state of SACAS (received state +
 //!   zero-padded action slots).
-//! * `gru_seq2seq` and `predicted_state` ([`pretrained_encoder`]): DEER's and DOLPS's
+//! * `gru_seq2seq` and `predicted_state` ([`seq2seq_encoder`]): DEER's and DOLPS's
 //!   encoders over a pretrained seq2seq, frozen.
 //! * `online_seq2seq` ([`online_seq2seq`]): online-DEER, refit on the agent's own
 //!   interaction.
@@ -25,10 +25,17 @@ pub mod lstm_model;
 pub mod mlp_padded_model;
 pub mod online_seq2seq;
 pub mod pretrain;
-pub mod pretrained_encoder;
 pub mod probe;
+pub mod seq2seq_encoder;
 pub mod seq2seq_model;
 pub mod state_normalization;
+
+/// [`seq2seq_encoder`]'s path before it was named for the type it holds,
+/// [`Seq2SeqEncoder`] (CHANGELOG.md).
+#[deprecated(since = "0.1.0", note = "renamed `deer::encoders::seq2seq_encoder`")]
+pub mod pretrained_encoder {
+    pub use crate::seq2seq_encoder::*;
+}
 
 /// The network toolkit's path before it became a crate of its own (`deer-nn`, reached as
 /// `deer::nn`): kept so that plugins written against it still build (CHANGELOG.md).
@@ -42,7 +49,7 @@ pub mod nn {
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};
 pub use online_seq2seq::OnlineSeq2SeqSpec;
-pub use pretrained_encoder::{
+pub use seq2seq_encoder::{
     GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
 };
 pub use seq2seq_model::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec};

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::info_state_dataset::InfoStateDataset;
 use crate::pretrain::spec::{default_validation_fraction, validate_fraction};
 use crate::pretrain::{PretrainSettings, fit};
-use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
+use crate::seq2seq_encoder::{Output, Seq2SeqEncoder};
 use crate::seq2seq_model::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqModel};
 
 /// online-DEER's encoder.
@@ -106,7 +106,7 @@ impl EncoderSpec for OnlineSeq2SeqSpec {
 deer_core::register_plugin!(
     Encoder,
     "online_seq2seq",
-    "online-DEER: the GRU seq2seq trained from scratch on the agent's own interaction, refit every `refit_every` steps"
+    "online-DEER: a seq2seq model (any `[model]`, the GRU `gru` by default) trained from scratch on the agent's own interaction, refit every `refit_every` steps"
 );
 
 /// What one episode showed the agent so far, by env time.

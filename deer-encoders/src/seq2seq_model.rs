@@ -7,7 +7,7 @@
 //! model of one's own is written on deer-nn's autodiff path (burn: a forward pass and
 //! `backward()`, no gradient by hand) and registered with `#[typetag::serde(name = ...)]`
 //! on its spec plus `deer_core::register_plugin!(Model, ...)`; the plugin example's
-//! `mean_action` model is one.
+//! `tanh_rnn` model (`plugins/deer-plugin-example/src/tanh_rnn_model.rs`) is one.
 //!
 //! The contract, step by step:
 //! * training: [`Seq2SeqModel::reset_optimizer`] at the start of a fit, then

@@ -10,7 +10,7 @@ use std::path::Path;
 use deer_core::{Encoder, InfoState};
 use deer_encoders::Seq2SeqEncoder;
 use deer_encoders::pretrain::{MODEL_FILE, ModelInfo};
-use deer_encoders::pretrained_encoder::Output;
+use deer_encoders::seq2seq_encoder::Output;
 use deer_nn::seq2seq::{Seq2Seq, Seq2SeqConfig};
 use safetensors::SafeTensors;
 

@@ -1,4 +1,4 @@
-//! `deer pretrain`: DEER's GRU seq2seq pretrained from a pretraining spec.
+//! `deer pretrain`: a seq2seq model pretrained from a pretraining spec.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -6,8 +6,9 @@ use std::process::ExitCode;
 use super::flags::{Quiet, Threads};
 use deer_run::output::print_lines;
 
-/// Pretrain DEER's GRU seq2seq on a dataset's info states (a pretraining spec), into a
-/// fresh folder with metrics, per-delay validation errors and the checkpoint.
+/// Pretrain a seq2seq model (the spec's `[model] type`; DEER's GRU seq2seq `gru` when
+/// absent) on a dataset's info states (a pretraining spec), into a fresh folder with
+/// metrics, per-delay validation errors and the checkpoint.
 #[derive(Debug, clap::Args)]
 pub struct PretrainArgs {
     /// The pretraining spec (TOML), e.g. `configs/pretrain/pendulum.toml`.

@@ -6,7 +6,7 @@ use deer_core::{AgentContext, BoxSpace, Error, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::memory::WindowBatch;
+use super::replay::WindowBatch;
 use super::{Dcac, DcacSpec};
 
 /// The shapes of the benchmark: HalfCheetah's (17-d states, 6-d actions) at a constant

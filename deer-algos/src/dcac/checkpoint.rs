@@ -1,5 +1,5 @@
 //! DC/AC's checkpoint: the actor and critics (`dcac.safetensors`), the target critics, the
-//! one Adam's state, the replay memory of sub-trajectories and the RNG
+//! one Adam's state, the replay of sub-trajectories and the RNG
 //! (`dcac_state.json`).
 
 use std::path::Path;
@@ -10,7 +10,7 @@ use deer_nn::noise::SeededRng;
 use serde::{Deserialize, Serialize};
 
 use super::Dcac;
-use super::memory::TrajectoryMemory;
+use super::replay::TrajectoryReplay;
 
 /// What `dcac_state.json` holds beside the weight files.
 #[derive(Serialize, Deserialize)]
@@ -23,7 +23,7 @@ struct State {
 const WEIGHTS: &str = "deer-dcac-v1";
 
 /// Writes the whole agent into `dir`: the networks, the target critics, Adam's state, the
-/// replay memory and `dcac_state.json`.
+/// replay and `dcac_state.json`.
 pub(super) fn save(dcac: &Dcac, dir: &Path) -> Result<()> {
     params::save(&dcac.nets, &dir.join("dcac.safetensors"), WEIGHTS)?;
     params::save(
@@ -32,7 +32,7 @@ pub(super) fn save(dcac: &Dcac, dir: &Path) -> Result<()> {
         WEIGHTS,
     )?;
     dcac.adam.save(&dir.join("dcac_adam.safetensors"))?;
-    dcac.memory.save(&dir.join("dcac_memory.safetensors"))?;
+    dcac.replay.save(&dir.join("dcac_memory.safetensors"))?;
     state_file::write(
         &dir.join("dcac_state.json"),
         &State {
@@ -54,13 +54,13 @@ pub(super) fn load(dcac: &mut Dcac, dir: &Path) -> Result<()> {
     )?;
     let mut adam = Adam::new(dcac.spec.adam);
     adam.load(&dir.join("dcac_adam.safetensors"))?;
-    let memory = TrajectoryMemory::load(
+    let replay = TrajectoryReplay::load(
         &dir.join("dcac_memory.safetensors"),
         dcac.spec.buffer_size,
         dcac.shape.width(),
         dcac.shape.slots,
     )?;
-    (dcac.nets, dcac.targets, dcac.adam, dcac.memory) = (nets, targets, adam, memory);
+    (dcac.nets, dcac.targets, dcac.adam, dcac.replay) = (nets, targets, adam, replay);
     dcac.rng = state.rng;
     Ok(())
 }

@@ -9,8 +9,8 @@ use deer_core::{Error, Result};
 use deer_nn::autodiff::{matrix, plain_device, train_device, values};
 use deer_nn::burn;
 
-use super::memory::WindowBatch;
 use super::networks::{Critics, DcacNets};
+use super::replay::WindowBatch;
 
 /// The sizes of an augmented input: `S` state values, `K` action slots of `A` values
 /// (then the one-hot delay over `0..=K`).
@@ -27,7 +27,7 @@ pub struct InputShape {
 impl InputShape {
     /// `F = S + K·A + K + 1`.
     pub fn width(&self) -> usize {
-        super::memory::feature_dim(self.state_dim, self.action_dim, self.slots)
+        super::replay::feature_dim(self.state_dim, self.action_dim, self.slots)
     }
 }
 

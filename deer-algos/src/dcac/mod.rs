@@ -26,7 +26,7 @@
 //! * RLRD's action buffer of `K` actions is the information state's actions, newest first,
 //!   zero-padded to `K = d_I + d_M` (the delay model's bound, `AgentContext::max_delay`).
 //!   The input is `s_j ⊕ a_{t−1} ⊕ … ⊕ a_{t−z} ⊕ 0 … ⊕ onehot(z)` over `0..=K`
-//!   ([`memory::features`]). RLRD also feeds a one-hot of its action delay, constant here,
+//!   ([`replay::features`]). RLRD also feeds a one-hot of its action delay, constant here,
 //!   so it is left out. Everything comes from [`deer_core::InfoState`] (`state`,
 //!   `actions`, `time`, `state_time`); no side channel.
 //! * deer's delayed reward of the step taken on `i_t` is `r_j` (the reward of `s_j`'s own
@@ -64,8 +64,17 @@
 pub mod bench;
 mod checkpoint;
 pub mod loss;
-pub mod memory;
 pub mod networks;
+pub mod replay;
+
+/// [`replay`]'s path before "memory" was kept for RAM estimates (CHANGELOG.md);
+/// `TrajectoryMemory` is [`replay::TrajectoryReplay`].
+#[deprecated(since = "0.1.0", note = "renamed `dcac::replay`, `TrajectoryReplay`")]
+pub mod memory {
+    pub use super::replay::*;
+    /// The replay's name before.
+    pub type TrajectoryMemory = super::replay::TrajectoryReplay;
+}
 
 use std::path::Path;
 
@@ -82,8 +91,8 @@ use serde::{Deserialize, Serialize};
 use crate::action_units::ActionUnits;
 use crate::off_policy::OffPolicyFields;
 use loss::{InputShape, LossSettings, backup_lengths, losses};
-use memory::{TrajectoryMemory, WindowBatch, features};
 use networks::{Critics, DcacNets};
+use replay::{TrajectoryReplay, WindowBatch, features};
 
 /// The `[agent]` table of `dcac`. The defaults are RLRD's (`rlrd/sac.py`'s `Agent`,
 /// `rlrd/dcac.py`'s `Agent`, and the DC/AC run specs of `rlrd/__init__.py` and the README).
@@ -184,7 +193,7 @@ impl AgentSpec for DcacSpec {
     }
 
     fn memory(&self, ctx: &AgentContext) -> MemoryEstimate {
-        let f = memory::feature_dim(ctx.obs_dim, ctx.action_space.dim(), ctx.max_delay) as u128;
+        let f = replay::feature_dim(ctx.obs_dim, ctx.action_space.dim(), ctx.max_delay) as u128;
         let a = ctx.action_space.dim() as u128;
         let layers = |input: u128, output: u128| {
             let size = |n: u128| usize::try_from(n).unwrap_or(usize::MAX);
@@ -193,7 +202,7 @@ impl AgentSpec for DcacSpec {
         let params = layers(f, 2 * a) + 2 * layers(f, 1);
         MemoryEstimate::new()
             .bytes(
-                "the replay memory (dcac: buffer_size)",
+                "the replay (dcac: buffer_size)",
                 u64::try_from((self.buffer_size as u128).saturating_mul(2 * f * 4 + 4 + 16 + 2))
                     .unwrap_or(u64::MAX),
             )
@@ -229,7 +238,7 @@ pub struct Dcac {
     nets: DcacNets,
     targets: Critics,
     adam: Adam,
-    memory: TrajectoryMemory,
+    replay: TrajectoryReplay,
     batch: WindowBatch,
     rng: SeededRng,
     shape: InputShape,
@@ -281,7 +290,7 @@ impl Dcac {
             targets: nets.critics.valid(),
             nets,
             adam: Adam::new(spec.adam),
-            memory: TrajectoryMemory::new(spec.buffer_size, shape.width(), k)?,
+            replay: TrajectoryReplay::new(spec.buffer_size, shape.width(), k)?,
             batch: WindowBatch::default(),
             rng,
             shape,
@@ -404,7 +413,7 @@ impl Agent for Dcac {
             &self.units,
             &mut self.next_input,
         );
-        self.memory.push(
+        self.replay.push(
             &self.input,
             age(t.info),
             t.reward as f32,
@@ -416,11 +425,11 @@ impl Agent for Dcac {
     }
 
     fn update(&mut self) -> Result<Metrics> {
-        if self.memory.len() < self.spec.learning_starts.max(1) {
+        if self.replay.len() < self.spec.learning_starts.max(1) {
             return Ok(Metrics::new());
         }
         let mut batch = std::mem::take(&mut self.batch);
-        self.memory.sample_into(
+        self.replay.sample_into(
             self.spec.batch_size,
             self.shape.slots,
             &mut self.rng,

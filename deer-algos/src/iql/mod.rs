@@ -42,10 +42,16 @@
 //!   them);
 //! * PEX runs no random warm-up: its specs set `[train] warmup_steps = 0`.
 
-pub mod agent_core;
 pub mod bench;
+pub mod iql_core;
 pub mod learner;
 pub mod networks;
+
+/// [`iql_core`]'s path before it was named for [`iql_core::IqlCore`] (CHANGELOG.md).
+#[deprecated(since = "0.1.0", note = "renamed `iql::iql_core`")]
+pub mod agent_core {
+    pub use super::iql_core::*;
+}
 
 use std::path::Path;
 
@@ -61,7 +67,7 @@ use deer_nn::{AdamSettings, MlpConfig, burn};
 use serde::{Deserialize, Serialize};
 
 use crate::off_policy::OffPolicyFields;
-use agent_core::IqlCore;
+use iql_core::IqlCore;
 use learner::{IqlLosses, IqlSettings};
 
 /// The `[agent]` table of `iql` (and `[agent.iql]` of `pex`). The defaults are PEX's

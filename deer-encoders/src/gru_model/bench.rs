@@ -12,7 +12,7 @@ use deer_nn::{AdamSettings, SliceAdam};
 
 use super::GruModel;
 use super::split_batch::{SplitBatch, StepBuffers, train_step};
-use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
+use crate::seq2seq_encoder::{Output, Seq2SeqEncoder};
 use crate::seq2seq_model::OnlinePrecision;
 
 /// The shapes of a benchmark: HalfCheetah's (17-d states, 6-d actions), the paper's

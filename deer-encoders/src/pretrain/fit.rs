@@ -48,7 +48,7 @@ pub struct PretrainSummary {
 }
 
 /// The training loop's state.
-struct Trainer<'a> {
+struct FitLoop<'a> {
     settings: &'a PretrainSettings,
     dataset: &'a InfoStateDataset,
     model: Box<dyn Seq2SeqModel>,
@@ -57,8 +57,8 @@ struct Trainer<'a> {
     validation: Vec<Pair>,
 }
 
-impl<'a> Trainer<'a> {
-    /// A trainer continuing `model` (with a fresh optimiser), its draws seeded by `seed`.
+impl<'a> FitLoop<'a> {
+    /// The loop continuing `model` (with a fresh optimiser), its draws seeded by `seed`.
     fn new(
         settings: &'a PretrainSettings,
         dataset: &'a InfoStateDataset,
@@ -214,9 +214,9 @@ pub fn fit(
     metrics: Option<&mut MetricsWriter>,
     progress: bool,
 ) -> Result<(Box<dyn Seq2SeqModel>, PretrainSummary)> {
-    let mut trainer = Trainer::new(settings, dataset, model, seed);
-    let summary = trainer.run(metrics, progress)?;
-    Ok((trainer.best, summary))
+    let mut fit = FitLoop::new(settings, dataset, model, seed);
+    let summary = fit.run(metrics, progress)?;
+    Ok((fit.best, summary))
 }
 
 fn log_epoch(metrics: &mut MetricsWriter, result: &EpochResult) -> Result<()> {

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use crate::info_state_dataset::InfoStateDataset;
 use crate::pretrain::{ModelInfo, PretrainSpec};
-use crate::pretrained_encoder::{Output, Seq2SeqEncoder};
+use crate::seq2seq_encoder::{Output, Seq2SeqEncoder};
 use deer_core::{
     ArtifactStore, BoxSpace, Encoder, EncoderContext, EncoderSpec, Error, InfoState, Result,
     Trajectories,
@@ -30,7 +30,8 @@ use ridge::{Ridge, r2_per_dim};
 
 /// One representation the probe scores.
 pub struct Representation {
-    /// What it is, e.g. `gru_seq2seq (DEER)`.
+    /// What it is, e.g. `gru_seq2seq (DEER)`, or `gru_seq2seq over lstm_seq2seq` for
+    /// another model.
     pub label: String,
     encoder: Box<dyn Encoder>,
     /// Whether it is itself an estimate of the current state (DOLPS's prediction, the
@@ -63,11 +64,17 @@ pub struct ProbeScores {
     pub scored: usize,
 }
 
-/// The label of a seq2seq encoder in the table.
-fn seq2seq_label(output: Output) -> &'static str {
-    match output {
-        Output::Representation => "gru_seq2seq (DEER)",
-        Output::PredictedState => "predicted_state (DOLPS)",
+/// The label of a seq2seq encoder over a `model` (its `[model] type`) in the table: DEER's
+/// and DOLPS's when the model is the paper's GRU, the model's name otherwise.
+fn seq2seq_label(output: Output, model: &str) -> String {
+    let (encoder, method) = match output {
+        Output::Representation => ("gru_seq2seq", "DEER"),
+        Output::PredictedState => ("predicted_state", "DOLPS"),
+    };
+    if model == "gru" {
+        format!("{encoder} ({method})")
+    } else {
+        format!("{encoder} over {model}")
     }
 }
 
@@ -179,7 +186,7 @@ impl Probe {
         let mut representations = Vec::new();
         for output in [Output::Representation, Output::PredictedState] {
             representations.push(Representation {
-                label: seq2seq_label(output).into(),
+                label: seq2seq_label(output, info.model.0.typetag_name()),
                 encoder: Box::new(Seq2SeqEncoder::load(dir, &ctx, output)?),
                 estimates_the_state: output == Output::PredictedState,
             });

@@ -2,7 +2,7 @@
 //! against the PyTorch reference's, 1 and 2 threads.
 
 use crate::algos::dats::bench::{DatsShapes, plan_micros};
-use crate::torch_reference::{bench_flags, median_micros, unavailable};
+use crate::torch_reference::{bench_mode_args, median_micros, unavailable};
 use crate::{Error, Result};
 
 /// The PyTorch reference (`scripts/dats_reference.py --bench`), embedded.
@@ -37,7 +37,7 @@ pub fn dats_plan(repeats: u64, torch_python: &str) -> Result<()> {
     ])?;
     for threads in [1, 2] {
         let ours = plan_micros(s, threads, repeats)?;
-        let args = bench_flags(&[
+        let args = bench_mode_args(&[
             ("threads", threads),
             ("repeats", repeats),
             ("state", s.state),

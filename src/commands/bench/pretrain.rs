@@ -3,11 +3,11 @@
 use crate::encoders::gru_model::bench::{
     PretrainShapes, encode_micros, gru_encoders, train_step_micros,
 };
-use crate::encoders::pretrained_encoder::Output;
+use crate::encoders::seq2seq_encoder::Output;
 use crate::encoders::seq2seq_model::DEFAULT_MODEL;
 use crate::encoders::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqEncoder, Seq2SeqModel};
 use crate::registry::{self, PluginKind};
-use crate::torch_reference::{bench_flags, median_micros, unavailable};
+use crate::torch_reference::{bench_mode_args, median_micros, unavailable};
 use crate::{Error, Result};
 
 /// The PyTorch reference (`scripts/gru_seq2seq_reference.py --bench`), embedded.
@@ -33,7 +33,7 @@ pub fn pretrain(repeats: u64, torch_python: &str) -> Result<()> {
     ])?;
     for threads in [1, 2] {
         let ours = train_step_micros(s, threads, repeats)?;
-        let args = bench_flags(&[
+        let args = bench_mode_args(&[
             ("threads", threads),
             ("repeats", repeats),
             ("state", s.state),

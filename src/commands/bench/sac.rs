@@ -1,7 +1,7 @@
 //! `deer bench sac-update`: deer's SAC update against PyTorch's, 1 and 2 threads.
 
 use crate::algos::sac::bench::{UpdateShapes, update_micros};
-use crate::torch_reference::{flags, median_micros, unavailable};
+use crate::torch_reference::{median_micros, script_args, unavailable};
 use crate::{Error, Result};
 
 /// The PyTorch reference (`scripts/bench_sac_update.py`), embedded.
@@ -9,7 +9,7 @@ const TORCH_SCRIPT: &str = include_str!("../../../scripts/bench_sac_update.py");
 
 /// PyTorch's median µs per update with `threads` threads, run by `python`.
 fn torch_micros(python: &str, shapes: UpdateShapes, threads: usize, repeats: usize) -> Result<f64> {
-    let args = flags(&[
+    let args = script_args(&[
         ("threads", threads),
         ("repeats", repeats),
         ("obs", shapes.obs),

@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use deer::torch_reference::{flags, median_micros};
+use deer::torch_reference::{median_micros, script_args};
 use deer::{Agent, AgentContext, BoxSpace, Error, Result, Transition};
 use deer_plugin_td3::{Td3, Td3Spec};
 
@@ -101,7 +101,7 @@ fn main() -> std::process::ExitCode {
                 return std::process::ExitCode::FAILURE;
             }
         };
-        let script_args = flags(&[
+        let script_args = script_args(&[
             ("threads", threads),
             ("repeats", repeats),
             ("obs", OBS),

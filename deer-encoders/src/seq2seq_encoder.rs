@@ -136,7 +136,7 @@ seq2seq_encoder_plugin!(
     GruSeq2SeqEncoderSpec,
     "gru_seq2seq",
     Output::Representation,
-    "DEER: a pretrained GRU seq2seq's representation of the info state (frozen; `checkpoint` or [encoder.pretrain])"
+    "DEER: a pretrained seq2seq model's representation of the info state (any `[model]`, the GRU `gru` by default; frozen; `checkpoint` or [encoder.pretrain])"
 );
 
 seq2seq_encoder_plugin!(

@@ -1,6 +1,6 @@
-//! DC/AC's replay memory: transitions in the order they happened, sampled as
+//! DC/AC's replay: transitions in the order they happened, sampled as
 //! sub-trajectories of up to `K` steps that never cross an episode end
-//! ([`TrajectoryMemory::sample_into`] → [`WindowBatch`]), and the augmented input
+//! ([`TrajectoryReplay::sample_into`] → [`WindowBatch`]), and the augmented input
 //! ([`features`]).
 
 use std::collections::BTreeMap;
@@ -14,7 +14,7 @@ use deer_core::{Error, InfoState, Result};
 use crate::action_units::ActionUnits;
 use rand::Rng;
 
-/// The `format` metadata value of a saved memory.
+/// The `format` metadata value of a saved replay (its name from when this was "the memory").
 const FORMAT: &str = "deer-dcac-memory-v2";
 
 /// The augmented input of an information state `(s_j, a_{t-z}, …, a_{t-1})` for `k` action
@@ -66,7 +66,7 @@ pub struct WindowBatch {
 
 /// The stored transitions, a ring of fixed capacity.
 #[derive(Clone, Debug)]
-pub struct TrajectoryMemory {
+pub struct TrajectoryReplay {
     ring: Ring,
     /// `F`, the length of an input.
     width: usize,
@@ -82,8 +82,8 @@ pub struct TrajectoryMemory {
     last: Vec<bool>,
 }
 
-impl TrajectoryMemory {
-    /// An empty memory of `capacity` transitions of `width`-value inputs with `slots`
+impl TrajectoryReplay {
+    /// An empty replay of `capacity` transitions of `width`-value inputs with `slots`
     /// action slots.
     pub fn new(capacity: usize, width: usize, slots: usize) -> Result<Self> {
         let ring = Ring::new(capacity, "dcac: buffer_size")?;
@@ -91,12 +91,12 @@ impl TrajectoryMemory {
             ring,
             width,
             slots,
-            inputs: zeros("dcac: a memory", capacity, width, "inputs")?,
-            next_inputs: zeros("dcac: a memory", capacity, width, "next inputs")?,
-            rewards: zeros("dcac: a memory", capacity, 1, "rewards")?,
-            ages: zeros("dcac: a memory", capacity, 2, "ages")?,
-            terminated: zeros("dcac: a memory", capacity, 1, "flags")?,
-            last: zeros("dcac: a memory", capacity, 1, "flags")?,
+            inputs: zeros("dcac: the replay", capacity, width, "inputs")?,
+            next_inputs: zeros("dcac: the replay", capacity, width, "next inputs")?,
+            rewards: zeros("dcac: the replay", capacity, 1, "rewards")?,
+            ages: zeros("dcac: the replay", capacity, 2, "ages")?,
+            terminated: zeros("dcac: the replay", capacity, 1, "flags")?,
+            last: zeros("dcac: the replay", capacity, 1, "flags")?,
         })
     }
 
@@ -160,7 +160,7 @@ impl TrajectoryMemory {
     ) -> Result<()> {
         let held = self.ring.len();
         if held == 0 {
-            return Err(Error::Other("dcac: sampling from an empty memory".into()));
+            return Err(Error::Other("dcac: sampling from an empty replay".into()));
         }
         let starts: Vec<usize> = (0..rows).map(|_| rng.random_range(0..held)).collect();
         let lengths: Vec<usize> = starts
@@ -212,7 +212,7 @@ impl TrajectoryMemory {
         Ok(())
     }
 
-    /// Writes the memory to `path`.
+    /// Writes the replay to `path`.
     pub fn save(&self, path: &Path) -> Result<()> {
         let n = self.ring.len();
         // Saved oldest first, so a load restores the order whatever the ring position.
@@ -243,12 +243,12 @@ impl TrajectoryMemory {
         tensor_file::write(path, &columns, &metadata)
     }
 
-    /// Reads what [`TrajectoryMemory::save`] wrote into a memory of `capacity`
+    /// Reads what [`TrajectoryReplay::save`] wrote into a replay of `capacity`
     /// transitions of `width`-value inputs with `slots` action slots.
     pub fn load(path: &Path, capacity: usize, width: usize, slots: usize) -> Result<Self> {
-        let file = TensorFile::read(path, FORMAT, "dcac memory")?;
+        let file = TensorFile::read(path, FORMAT, "dcac replay")?;
         if file.number("slots")? != slots {
-            return Err(file.corrupt(&format!("not a memory of {slots} action slots")));
+            return Err(file.corrupt(&format!("not a replay of {slots} action slots")));
         }
         let n = file.shape("rewards")?.first().copied().unwrap_or(0);
         if n > capacity {
@@ -256,21 +256,21 @@ impl TrajectoryMemory {
                 "{n} transitions, more than the buffer_size {capacity}"
             )));
         }
-        let mut memory = Self::new(capacity, width, slots)?;
-        file.f32s_into("inputs", &[n, width], &mut memory.inputs[..n * width])?;
+        let mut replay = Self::new(capacity, width, slots)?;
+        file.f32s_into("inputs", &[n, width], &mut replay.inputs[..n * width])?;
         file.f32s_into(
             "next_inputs",
             &[n, width],
-            &mut memory.next_inputs[..n * width],
+            &mut replay.next_inputs[..n * width],
         )?;
-        file.f32s_into("rewards", &[n], &mut memory.rewards[..n])?;
+        file.f32s_into("rewards", &[n], &mut replay.rewards[..n])?;
         let ages = file.u64s("ages", &[n, 2])?;
-        memory.ages[..2 * n].copy_from_slice(&ages);
-        file.flags_into("terminated", &[n], &mut memory.terminated[..n])?;
-        file.flags_into("last", &[n], &mut memory.last[..n])?;
-        memory.ring = Ring::restored(capacity, n, n % capacity)
+        replay.ages[..2 * n].copy_from_slice(&ages);
+        file.flags_into("terminated", &[n], &mut replay.terminated[..n])?;
+        file.flags_into("last", &[n], &mut replay.last[..n])?;
+        replay.ring = Ring::restored(capacity, n, n % capacity)
             .ok_or_else(|| file.corrupt(&format!("{n} transitions")))?;
-        Ok(memory)
+        Ok(replay)
     }
 }
 
@@ -302,9 +302,9 @@ mod tests {
         assert_eq!(units.to_env(&[0.5]), [2.5]);
     }
 
-    /// A memory holding two episodes: 0..3 (its last transition terminated) and 3..5.
-    fn memory() -> TrajectoryMemory {
-        let mut m = TrajectoryMemory::new(8, 2, 0).unwrap();
+    /// A replay holding two episodes: 0..3 (its last transition terminated) and 3..5.
+    fn replay() -> TrajectoryReplay {
+        let mut m = TrajectoryReplay::new(8, 2, 0).unwrap();
         for t in 0..5u64 {
             let x = [t as f32, 1.0];
             let next = [t as f32 + 0.5, 1.0];
@@ -316,7 +316,7 @@ mod tests {
 
     #[test]
     fn windows_stop_at_episode_ends_and_at_the_newest_transition() {
-        let m = memory();
+        let m = replay();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut batch = WindowBatch::default();
         for _ in 0..50 {
@@ -342,19 +342,19 @@ mod tests {
     }
 
     #[test]
-    fn a_saved_memory_loads_equal_and_samples_the_same() {
-        let m = memory();
+    fn a_saved_replay_loads_equal_and_samples_the_same() {
+        let m = replay();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.safetensors");
         m.save(&path).unwrap();
-        let back = TrajectoryMemory::load(&path, 8, 2, 0).unwrap();
+        let back = TrajectoryReplay::load(&path, 8, 2, 0).unwrap();
         let (mut a, mut b) = (WindowBatch::default(), WindowBatch::default());
         let mut r1 = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut r2 = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         m.sample_into(16, 3, &mut r1, &mut a).unwrap();
         back.sample_into(16, 3, &mut r2, &mut b).unwrap();
         assert_eq!(a, b);
-        assert!(TrajectoryMemory::load(&path, 4, 2, 0).is_err());
-        assert!(TrajectoryMemory::load(&path, 8, 2, 1).is_err());
+        assert!(TrajectoryReplay::load(&path, 4, 2, 0).is_err());
+        assert!(TrajectoryReplay::load(&path, 8, 2, 1).is_err());
     }
 }
