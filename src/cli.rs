@@ -40,9 +40,7 @@ enum Command {
     Plugin(commands::plugin::PluginArgs),
 }
 
-/// The exit code of a run that `--stop-after` stopped (with a checkpoint to resume from):
-/// 75, `EX_TEMPFAIL` in `sysexits.h` ("try again later").
-pub const EXIT_STOPPED_AFTER: u8 = 75;
+pub use crate::commands::training::EXIT_STOPPED_AFTER;
 
 /// Runs the command line and returns its exit code: 0 on success, 2 for usage errors
 /// (bad arguments, bad specs), 1 for failures while running.

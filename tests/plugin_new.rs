@@ -1,5 +1,7 @@
-//! `deer plugin new`: each kind's crate builds and passes its own tests as generated, its
-//! `deer` binary lists the plugin, and bad requests write nothing.
+//! `deer plugin new`: each kind's crate (agent, encoder, delay, env, model) builds and passes
+//! its own tests as generated, its `deer` binary lists the plugin, `--type` names it, a crate
+//! made `--no-default-features` builds without MuJoCo and Python, and bad requests write
+//! nothing.
 //!
 //! The crates build with this workspace's target folder (their profiles match deer's, so
 //! the dependencies' builds are reused), offline, with the copy of deer's lock file.
@@ -50,14 +52,22 @@ fn every_kind_builds_passes_its_tests_and_lists_itself() {
     let dir = tempfile::tempdir().unwrap();
     // Names that are, or end in, the kind's own word, or name a type the skeletons use: the
     // generated types must not collide with deer's traits.
-    for (kind, name) in [
-        ("agent", "agent"),
-        ("encoder", "state"),
-        ("delay", "jitter-delay"),
-        ("env", "step"),
+    // A model is pretrained by its test's run and encodes for it; `--type` names the plugin
+    // apart from its crate.
+    for (kind, name, type_name) in [
+        ("agent", "agent", None),
+        ("encoder", "state", None),
+        ("delay", "jitter-delay", None),
+        ("env", "step", None),
+        ("model", "my-model", Some("mean_model")),
     ] {
+        let mut args = vec!["plugin", "new", name, kind_flag(kind)];
+        if let Some(t) = type_name {
+            args.extend(["--type", t]);
+        }
         let out = deer()
-            .args(["plugin", "new", name, &format!("--{kind}"), "--dir"])
+            .args(&args)
+            .arg("--dir")
             .arg(dir.path())
             .output()
             .unwrap();
@@ -81,9 +91,62 @@ fn every_kind_builds_passes_its_tests_and_lists_itself() {
         let bin = target_dir().join(format!("debug/deer-{name}"));
         let list = Command::new(&bin).arg("list").output().unwrap();
         let listed = String::from_utf8_lossy(&list.stdout);
-        let type_name = name.replace('-', "_");
+        let type_name = type_name.map_or_else(|| name.replace('-', "_"), str::to_string);
         assert!(listed.contains(&type_name), "{kind}: {listed}");
     }
+}
+
+/// `--kind` for a kind's name.
+fn kind_flag(kind: &str) -> &'static str {
+    match kind {
+        "agent" => "--agent",
+        "encoder" => "--encoder",
+        "delay" => "--delay",
+        "env" => "--env",
+        _ => "--model",
+    }
+}
+
+#[test]
+fn a_crate_without_deer_s_default_features_builds_without_mujoco_and_python() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = deer()
+        .args([
+            "plugin",
+            "new",
+            "plain-env",
+            "--env",
+            "--no-default-features",
+            "--dir",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let krate = dir.path().join("plain-env");
+    let manifest = std::fs::read_to_string(krate.join("Cargo.toml")).unwrap();
+    assert!(manifest.contains("default-features = false"), "{manifest}");
+    let build = std::fs::read_to_string(krate.join("build.rs")).unwrap();
+    assert!(
+        build.contains("mujoco: false") && build.contains("python: false"),
+        "{build}"
+    );
+    let tests = cargo(&krate, &["test"]);
+    assert!(tests.contains("2 passed"), "{tests}");
+    // deer without its default features has no MuJoCo envs: the plugin's deer lists none.
+    let list = Command::new(target_dir().join("debug/deer-plain-env"))
+        .arg("list")
+        .output()
+        .unwrap();
+    let listed = String::from_utf8_lossy(&list.stdout);
+    assert!(
+        listed.contains("plain_env") && !listed.contains("half_cheetah"),
+        "{listed}"
+    );
 }
 
 #[test]

@@ -19,10 +19,12 @@
 
 pub mod augmented;
 pub mod autodiff_batch;
+pub mod autodiff_model;
 pub mod gru_model;
 pub mod info_state_dataset;
 pub mod lstm_model;
 pub mod mlp_padded_model;
+pub mod model_spec;
 pub mod online_seq2seq;
 pub mod pretrain;
 pub mod probe;
@@ -48,9 +50,10 @@ pub mod nn {
 }
 
 pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};
+pub use model_spec::ModelSpec;
 pub use online_seq2seq::OnlineSeq2SeqSpec;
 pub use seq2seq_encoder::{
     GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
 };
-pub use seq2seq_model::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec};
+pub use seq2seq_model::{ModelShape, OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec};
 pub use state_normalization::StateNormalization;

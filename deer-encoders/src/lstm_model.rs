@@ -25,15 +25,12 @@
 //! attention = "dot"  # or "scaled_dot"
 //! ```
 
-use std::path::Path;
-
 use burn::module::Module;
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::{relu, sigmoid, softmax, tanh};
 use deer_core::{Error, MemoryEstimate, Result};
-use deer_nn::AdamSettings;
-use deer_nn::autodiff::{Adam, linear, matrix, params, plain_device, train_device, values};
+use deer_nn::autodiff::{linear, matrix, plain_device, train_device, values};
 use deer_nn::burn;
 use deer_nn::init::linear_bound;
 use deer_nn::seq2seq::{Attention, EmbeddingActivation, Seq2SeqBatch, Seq2SeqConfig};
@@ -41,7 +38,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::autodiff_batch::{BatchTensors, adam_step, masked_mse, nothing_to_predict, row_errors};
+use crate::autodiff_batch::{BatchTensors, masked_mse};
+use crate::autodiff_model::{AutodiffModel, AutodiffSeq2Seq};
 use crate::seq2seq_model::{ModelShape, Seq2SeqModel, Seq2SeqModelSpec, size_error};
 
 /// The `format` tag of the model's weights file.
@@ -82,7 +80,9 @@ impl Seq2SeqModelSpec for LstmModelSpec {
                 "the lstm_seq2seq model",
                 deer_core::memory::available_bytes(),
             )?;
-        Ok(Box::new(LstmModel::new(&self.0, shape, seed)))
+        Ok(Box::new(AutodiffModel::new(LstmModel::new(
+            &self.0, shape, seed,
+        ))))
     }
 
     fn label(&self) -> String {
@@ -296,11 +296,11 @@ fn embed(layer: &Linear, x: Tensor<2>, act: EmbeddingActivation) -> Tensor<2> {
     }
 }
 
-/// The LSTM seq2seq with its optimiser and the online cell state.
+/// The LSTM seq2seq and its online cell state (a [`Seq2SeqModel`] through
+/// [`AutodiffModel`]).
 pub struct LstmModel {
     net: LstmSeq2Seq,
     config: Seq2SeqConfig,
-    adam: Adam,
     state_dim: usize,
     action_dim: usize,
     /// `c` after the last online step.
@@ -308,8 +308,7 @@ pub struct LstmModel {
 }
 
 impl LstmModel {
-    /// A model of `config`'s sizes for `shape`, its weights drawn from `seed`, with a fresh
-    /// optimiser.
+    /// A model of `config`'s sizes for `shape`, its weights drawn from `seed`.
     pub fn new(config: &Seq2SeqConfig, shape: &ModelShape, seed: u64) -> Self {
         let (s, a) = (shape.state_dim, shape.action_dim);
         let net = LstmSeq2Seq::init(config, s, a, seed, &train_device());
@@ -320,7 +319,6 @@ impl LstmModel {
         Self {
             net,
             config: config.clone(),
-            adam: Adam::default(),
             state_dim: s,
             action_dim: a,
             cell: Vec::new(),
@@ -339,7 +337,7 @@ impl LstmModel {
     }
 
     /// The loss of `batch` with the teacher forcing `feed`, on the autodiff device (the
-    /// loss [`Seq2SeqModel::train_step`] steps on), and its predictions `[B, L, S]`.
+    /// loss an optimiser step minimises), and its predictions `[B, L, S]`.
     ///
     /// # Errors
     /// If `feed` does not fit the batch.
@@ -354,7 +352,18 @@ impl LstmModel {
     }
 }
 
-impl Seq2SeqModel for LstmModel {
+impl AutodiffSeq2Seq for LstmModel {
+    type Net = LstmSeq2Seq;
+    const WEIGHTS_FORMAT: &'static str = WEIGHTS_FORMAT;
+
+    fn net(&self) -> &LstmSeq2Seq {
+        &self.net
+    }
+
+    fn set_net(&mut self, net: LstmSeq2Seq) {
+        self.net = net;
+    }
+
     fn state_dim(&self) -> usize {
         self.state_dim
     }
@@ -367,46 +376,25 @@ impl Seq2SeqModel for LstmModel {
         self.config.hidden
     }
 
-    fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
-        let net = self.net.clone().fork(&train_device());
-        Box::new(Self::over(
-            net,
-            &self.config,
-            self.state_dim,
-            self.action_dim,
-        ))
+    fn training_loss(&self, batch: &Seq2SeqBatch, feed: &[f32]) -> Result<Tensor<1>> {
+        self.loss(batch, feed).map(|(loss, _)| loss)
     }
 
-    fn reset_optimizer(&mut self) {
-        self.adam = Adam::default();
-    }
-
-    fn train_step(
-        &mut self,
-        batch: &Seq2SeqBatch,
-        feed: &[f32],
-        lr: f64,
-        adam: &AdamSettings,
-    ) -> Result<f64> {
-        if nothing_to_predict(batch) {
-            return Ok(0.0);
-        }
-        let (loss, _) = self.loss(batch, feed)?;
-        let (net, value) = adam_step(self.net.clone(), &mut self.adam, loss, lr, adam)?;
-        self.net = net;
-        Ok(value)
-    }
-
-    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>> {
-        if nothing_to_predict(batch) {
-            return Ok(vec![0.0; batch.len()]);
-        }
+    fn validation_predictions(&self, batch: &Seq2SeqBatch) -> Result<Tensor<3>> {
         let tensors = BatchTensors::new(batch, None, &plain_device())?;
         let net = self.net.valid();
         let encoded = net.encode(&tensors, self.config.embedding_activation);
         let bias = score_bias(&tensors);
-        let predictions = net.decode(encoded, bias, tensors.steps, &self.config, None);
-        Ok(row_errors(&values(predictions)?, batch))
+        Ok(net.decode(encoded, bias, tensors.steps, &self.config, None))
+    }
+
+    fn fork(&self) -> Self {
+        let net = self.net.clone().fork(&train_device());
+        Self::over(net, &self.config, self.state_dim, self.action_dim)
+    }
+
+    fn clear_online(&mut self) {
+        self.cell.clear();
     }
 
     fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()> {
@@ -466,15 +454,5 @@ impl Seq2SeqModel for LstmModel {
         let net = self.net.valid();
         let predictions = values(net.decode(encoded, bias, k - 1, &self.config, None))?;
         Ok(predictions[(k - 2) * self.state_dim..].to_vec())
-    }
-
-    fn save(&self, path: &Path) -> Result<()> {
-        params::save(&self.net, path, WEIGHTS_FORMAT)
-    }
-
-    fn load(&mut self, path: &Path) -> Result<()> {
-        self.net = params::load(self.net.clone(), path, WEIGHTS_FORMAT)?;
-        self.cell.clear();
-        Ok(())
     }
 }

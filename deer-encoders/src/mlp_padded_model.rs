@@ -18,26 +18,22 @@
 //! hidden = [256, 256]   # the last is the representation's length
 //! ```
 
-use std::path::Path;
-
 use burn::module::Module;
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use deer_core::bounds::{self, MAX_WIDTH};
 use deer_core::{Error, MemoryEstimate, Result};
-use deer_nn::autodiff::{Adam, Mlp, linear, matrix, params, plain_device, train_device, values};
+use deer_nn::autodiff::{Mlp, linear, matrix, plain_device, train_device, values};
 use deer_nn::init::linear_bound;
 use deer_nn::seq2seq::Seq2SeqBatch;
-use deer_nn::{AdamSettings, MlpConfig, burn};
+use deer_nn::{MlpConfig, burn};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::autodiff_batch::{
-    BatchTensors, OnlineInfoState, adam_step, masked_mse, nothing_to_predict, predict_slot,
-    row_errors,
-};
+use crate::autodiff_batch::{BatchTensors, OnlineInfoState, masked_mse, predict_slot};
+use crate::autodiff_model::{AutodiffModel, AutodiffSeq2Seq};
 use crate::seq2seq_model::{ModelShape, Seq2SeqModel, Seq2SeqModelSpec};
 
 /// The `format` tag of the model's weights file.
@@ -98,7 +94,9 @@ impl Seq2SeqModelSpec for MlpPaddedSpec {
                 params.saturating_mul(6),
             )
             .check_fits("the mlp_padded model", deer_core::memory::available_bytes())?;
-        Ok(Box::new(MlpPaddedModel::new(self, shape, seed)))
+        Ok(Box::new(AutodiffModel::new(MlpPaddedModel::new(
+            self, shape, seed,
+        ))))
     }
 
     fn label(&self) -> String {
@@ -136,11 +134,10 @@ impl PaddedMlp {
     }
 }
 
-/// The model: the network on burn's autodiff device, its Adam, and the online information
-/// state.
+/// The model: the network on burn's autodiff device and the online information state (a
+/// [`Seq2SeqModel`] through [`AutodiffModel`]).
 pub struct MlpPaddedModel {
     net: PaddedMlp,
-    adam: Adam,
     shape: ModelShape,
     width: usize,
     /// The information state last started.
@@ -148,8 +145,7 @@ pub struct MlpPaddedModel {
 }
 
 impl MlpPaddedModel {
-    /// A model of `spec`'s widths for `shape`, its weights drawn from `seed`, with a fresh
-    /// optimiser.
+    /// A model of `spec`'s widths for `shape`, its weights drawn from `seed`.
     pub fn new(spec: &MlpPaddedSpec, shape: &ModelShape, seed: u64) -> Self {
         let device = train_device();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -166,7 +162,6 @@ impl MlpPaddedModel {
         };
         Self {
             net,
-            adam: Adam::default(),
             shape: *shape,
             width,
             info: OnlineInfoState::new(*shape),
@@ -228,8 +223,8 @@ impl MlpPaddedModel {
         Ok(all.reshape([batch.len(), d, s]).narrow(1, 0, steps))
     }
 
-    /// The loss of `batch` on the autodiff device (what [`Seq2SeqModel::train_step`]
-    /// steps on) and its predictions `[B, L, S]`.
+    /// The loss of `batch` on the autodiff device (what an optimiser step minimises) and
+    /// its predictions `[B, L, S]`.
     ///
     /// # Errors
     /// If the batch holds longer delays than the model was built for.
@@ -252,7 +247,18 @@ impl MlpPaddedModel {
     }
 }
 
-impl Seq2SeqModel for MlpPaddedModel {
+impl AutodiffSeq2Seq for MlpPaddedModel {
+    type Net = PaddedMlp;
+    const WEIGHTS_FORMAT: &'static str = WEIGHTS_FORMAT;
+
+    fn net(&self) -> &PaddedMlp {
+        &self.net
+    }
+
+    fn set_net(&mut self, net: PaddedMlp) {
+        self.net = net;
+    }
+
     fn state_dim(&self) -> usize {
         self.shape.state_dim
     }
@@ -265,45 +271,27 @@ impl Seq2SeqModel for MlpPaddedModel {
         self.width
     }
 
-    fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
-        Box::new(Self {
+    /// The teacher forcing does not apply: every slot is predicted from the input alone.
+    fn training_loss(&self, batch: &Seq2SeqBatch, _feed: &[f32]) -> Result<Tensor<1>> {
+        self.loss(batch).map(|(loss, _)| loss)
+    }
+
+    fn validation_predictions(&self, batch: &Seq2SeqBatch) -> Result<Tensor<3>> {
+        let steps = batch.delays.iter().copied().max().unwrap_or(0);
+        self.predict(&self.net.valid(), batch, steps, &plain_device())
+    }
+
+    fn fork(&self) -> Self {
+        Self {
             net: self.net.clone().fork(&train_device()),
-            adam: Adam::default(),
             shape: self.shape,
             width: self.width,
             info: OnlineInfoState::new(self.shape),
-        })
-    }
-
-    fn reset_optimizer(&mut self) {
-        self.adam = Adam::default();
-    }
-
-    /// The teacher forcing does not apply: every slot is predicted from the input alone.
-    fn train_step(
-        &mut self,
-        batch: &Seq2SeqBatch,
-        _feed: &[f32],
-        lr: f64,
-        adam: &AdamSettings,
-    ) -> Result<f64> {
-        if nothing_to_predict(batch) {
-            return Ok(0.0);
         }
-        let (loss, _) = self.loss(batch)?;
-        let (net, value) = adam_step(self.net.clone(), &mut self.adam, loss, lr, adam)?;
-        self.net = net;
-        Ok(value)
     }
 
-    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>> {
-        if nothing_to_predict(batch) {
-            return Ok(vec![0.0; batch.len()]);
-        }
-        let steps = batch.delays.iter().copied().max().unwrap_or(0);
-        let net = self.net.valid();
-        let predictions = self.predict(&net, batch, steps, &plain_device())?;
-        Ok(row_errors(&values(predictions)?, batch))
+    fn clear_online(&mut self) {
+        self.info.clear();
     }
 
     fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()> {
@@ -329,15 +317,5 @@ impl Seq2SeqModel for MlpPaddedModel {
             let last = matrix(last.to_vec(), 1, w, &plain_device());
             values(self.net.valid().head.forward(last))
         })
-    }
-
-    fn save(&self, path: &Path) -> Result<()> {
-        params::save(&self.net, path, WEIGHTS_FORMAT)
-    }
-
-    fn load(&mut self, path: &Path) -> Result<()> {
-        self.net = params::load(self.net.clone(), path, WEIGHTS_FORMAT)?;
-        self.info.clear();
-        Ok(())
     }
 }

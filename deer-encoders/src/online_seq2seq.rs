@@ -21,10 +21,11 @@ use deer_core::{
 use serde::{Deserialize, Serialize};
 
 use crate::info_state_dataset::InfoStateDataset;
+use crate::model_spec::ModelSpec;
 use crate::pretrain::spec::{default_validation_fraction, validate_fraction};
 use crate::pretrain::{PretrainSettings, fit};
 use crate::seq2seq_encoder::{Output, Seq2SeqEncoder};
-use crate::seq2seq_model::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqModel};
+use crate::seq2seq_model::{ModelShape, OnlinePrecision, Seq2SeqModel};
 
 /// online-DEER's encoder.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use deer_encoders::Seq2SeqModel;
+use deer_encoders::autodiff_model::AutodiffModel;
 use deer_encoders::lstm_model::LstmModel;
 use deer_encoders::mlp_padded_model::{MlpPaddedModel, MlpPaddedSpec};
 use deer_encoders::seq2seq_model::ModelShape;
@@ -118,11 +119,11 @@ fn lstm_seq2seq_matches_pytorch() {
     let model = LstmModel::new(&config, &ModelShape::new(STATE, ACTION, D), 0);
     let w = weights("lstm_seq2seq");
     let net = params::set_named(model.net().clone(), &mut |n, s| w.get(n, s)).unwrap();
-    let mut model = model.with_net(net);
+    let model = model.with_net(net);
     let feed = data.values("true_state").unwrap();
     let (loss, predictions) = model.loss(&batch(&data), &feed).unwrap();
     check_loss(&data, model.net(), loss, predictions);
-    check_validation_and_online(&data, &mut model, 8);
+    check_validation_and_online(&data, &mut AutodiffModel::new(model), 8);
 }
 
 #[test]
@@ -132,10 +133,10 @@ fn mlp_padded_matches_pytorch() {
     let model = MlpPaddedModel::new(&spec, &ModelShape::new(STATE, ACTION, D), 0);
     let w = weights("mlp_padded");
     let net = params::set_named(model.net().clone(), &mut |n, s| w.get(n, s)).unwrap();
-    let mut model = model.with_net(net);
+    let model = model.with_net(net);
     let (loss, predictions) = model.loss(&batch(&data)).unwrap();
     check_loss(&data, model.net(), loss, predictions);
-    check_validation_and_online(&data, &mut model, 7);
+    check_validation_and_online(&data, &mut AutodiffModel::new(model), 7);
 }
 
 #[test]
@@ -157,8 +158,8 @@ fn a_batch_with_nothing_to_predict_is_no_step_and_no_error() {
     };
     let spec = MlpPaddedSpec { hidden: vec![5] };
     let models: Vec<Box<dyn Seq2SeqModel>> = vec![
-        Box::new(LstmModel::new(&config, &shape, 1)),
-        Box::new(MlpPaddedModel::new(&spec, &shape, 1)),
+        Box::new(AutodiffModel::new(LstmModel::new(&config, &shape, 1))),
+        Box::new(AutodiffModel::new(MlpPaddedModel::new(&spec, &shape, 1))),
     ];
     for mut model in models {
         let settings = deer_nn::AdamSettings::default();

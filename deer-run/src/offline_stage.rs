@@ -4,22 +4,33 @@
 
 use deer_core::agent::{Metrics, OfflineStage, Transition};
 use deer_core::rng::derive_seed;
-use deer_core::{Error, InfoState, Result, Trajectories};
+use std::sync::atomic::AtomicBool;
+
+use deer_core::{ArtifactStore, Error, InfoState, Result, Trajectories};
 use serde::Serialize;
 
 use crate::offline_transitions::{OfflineCount, OfflineDataSpec, for_each_offline_transition};
 use crate::run_spec::{RunComponents, RunSpec};
-use crate::trainer::TrainOptions;
-use crate::trainer::encode;
+use crate::trainer::encode::encode;
 
 /// Replays the `[offline]` episodes through the run's delay process, encodes them with
 /// the run's encoder and hands each transition to the agent's
 /// [`Agent::observe_offline`] (the encoder does not learn from them).
+/// What the offline-data stage takes of a run's options.
+pub(crate) struct OfflineStageOptions<'a> {
+    /// Where the data and the agent's offline stage are cached.
+    pub artifacts: &'a ArtifactStore,
+    /// Show progress.
+    pub progress: bool,
+    /// The run's stop flag.
+    pub stop: Option<&'a AtomicBool>,
+}
+
 pub(crate) fn observe_offline_data(
     spec: &RunSpec,
     offline: &OfflineDataSpec,
     components: &mut RunComponents,
-    options: &TrainOptions,
+    options: &OfflineStageOptions<'_>,
 ) -> Result<(OfflineCount, Metrics)> {
     let path = offline
         .source()
@@ -80,8 +91,8 @@ pub(crate) fn observe_offline_data(
         )));
     }
     let data_key = offline_data_key(spec, &data, encoder.parameters_fingerprint())?;
-    let stage = OfflineStage::new(&options.artifacts, &data_key, options.progress)
-        .with_stop(options.stop.as_deref());
+    let stage =
+        OfflineStage::new(&options.artifacts, &data_key, options.progress).with_stop(options.stop);
     let learned = agent.learn_offline(&stage)?;
     Ok((count, learned))
 }

@@ -217,3 +217,34 @@ pub struct Summary {
     #[serde(with = "crate::json_float")]
     pub steps_per_second: f64,
 }
+
+/// A run name without its seed, `pendulum__sac__const4` for `pendulum__sac__const4__s2`
+/// (or `..._s2-1`, the folder name of a second run of the same name).
+pub fn group_of(run_name: &str) -> &str {
+    let Some((group, seed)) = run_name.rsplit_once("__s") else {
+        return run_name;
+    };
+    let digits = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_digit());
+    let seed_ok = match seed.split_once('-') {
+        Some((seed, copy)) => digits(seed) && digits(copy),
+        None => digits(seed),
+    };
+    if seed_ok { group } else { run_name }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_run_name_groups_without_its_seed() {
+        assert_eq!(
+            super::group_of("pendulum__sac__const4__s12"),
+            "pendulum__sac__const4"
+        );
+        assert_eq!(
+            super::group_of("pendulum__sac__const4__s1-2"),
+            "pendulum__sac__const4"
+        );
+        assert_eq!(super::group_of("odd__name"), "odd__name");
+        assert_eq!(super::group_of("odd__sx"), "odd__sx");
+    }
+}

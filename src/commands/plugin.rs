@@ -1,11 +1,13 @@
-//! `deer plugin new NAME --agent|--encoder|--delay|--env`: a plugin crate that builds and
-//! passes its tests as generated, against this deer checkout (or `--deer PATH`).
+//! `deer plugin new NAME --agent|--encoder|--delay|--env|--model`: a plugin crate that
+//! builds and passes its tests as generated, against this deer checkout (or `--deer PATH`).
 //!
-//! The crate: `Cargo.toml` (deer and deer-build by path, deer's dev profiles so a shared
-//! target folder reuses deer's builds), `build.rs`, `.cargo/config.toml` with the
-//! checkout's paths, a copy of deer's `Cargo.lock`, a skeleton of the chosen kind with its
-//! registration (`src/lib.rs`), a test that checks the registry and trains a few steps, and
-//! a `deer` binary with the plugin linked in. It is written in a hidden folder beside the
+//! The crate: `Cargo.toml` (deer and deer-build by path, deer's dev profiles so that deer's
+//! target folder, which `.cargo/config.toml` names, reuses deer's builds; without deer's
+//! default features, MuJoCo and Python, with `--no-default-features`), `build.rs`,
+//! `.cargo/config.toml` with the checkout's paths, a copy of deer's `Cargo.lock`, a skeleton
+//! of the chosen kind with its registration (`src/lib.rs`), a test that checks the registry
+//! and trains a few steps (a model's pretrains it first and encodes with it), and a `deer`
+//! binary with the plugin linked in. It is written in a hidden folder beside the
 //! target and renamed when complete, so a failure leaves nothing half-made.
 
 use std::path::{Path, PathBuf};
@@ -31,12 +33,18 @@ enum PluginCommand {
 /// `deer plugin new`'s arguments.
 #[derive(Debug, clap::Args)]
 #[command(group(
-    clap::ArgGroup::new("kind").required(true).args(["agent", "encoder", "delay", "env"])
+    clap::ArgGroup::new("kind")
+        .required(true)
+        .args(["agent", "encoder", "delay", "env", "model"])
 ))]
 pub struct NewArgs {
     /// The crate's name and folder, e.g. `my-encoder`; the plugin's `type` is the same in
-    /// snake_case (`my_encoder`).
+    /// snake_case (`my_encoder`) unless `--type` names it.
     name: String,
+    /// The plugin's `type` in specs (snake_case, e.g. `ddpg`), and so its Rust type's
+    /// name (`DdpgAgent`); default: the crate's name in snake_case.
+    #[arg(long = "type", value_name = "TYPE")]
+    type_name: Option<String>,
     /// An agent (acts, learns from transitions, checkpoints).
     #[arg(long)]
     agent: bool,
@@ -49,6 +57,13 @@ pub struct NewArgs {
     /// An environment.
     #[arg(long)]
     env: bool,
+    /// A seq2seq model of information states (`[model] type`), on the autodiff path.
+    #[arg(long)]
+    model: bool,
+    /// Build against deer without its default features (no MuJoCo, no Python: the
+    /// classic-control envs only), as `cargo build --no-default-features` builds deer.
+    #[arg(long)]
+    no_default_features: bool,
     /// The folder to create the crate's folder in.
     #[arg(long, default_value = ".")]
     dir: PathBuf,
@@ -78,6 +93,7 @@ mod template {
     pub const ENCODER: &str = include_str!("../../templates/plugin/encoder.rs.in");
     pub const DELAY: &str = include_str!("../../templates/plugin/delay.rs.in");
     pub const ENV: &str = include_str!("../../templates/plugin/env.rs.in");
+    pub const MODEL: &str = include_str!("../../templates/plugin/model.rs.in");
     pub const KIND_TEST: &str = include_str!("../../templates/plugin/kind_test.rs.in");
 }
 
@@ -87,10 +103,11 @@ const SMALL_SAC: &str =
 
 impl NewArgs {
     fn kind(&self) -> PluginKind {
-        match (self.agent, self.encoder, self.delay) {
-            (true, _, _) => PluginKind::Agent,
-            (_, true, _) => PluginKind::Encoder,
-            (_, _, true) => PluginKind::Delay,
+        match (self.agent, self.encoder, self.delay, self.model) {
+            (true, ..) => PluginKind::Agent,
+            (_, true, ..) => PluginKind::Encoder,
+            (_, _, true, _) => PluginKind::Delay,
+            (.., true) => PluginKind::Model,
             _ => PluginKind::Env,
         }
     }
@@ -98,7 +115,8 @@ impl NewArgs {
     /// Writes the crate and says how to use it.
     pub fn execute(self) -> Result<ExitCode> {
         let kind = self.kind();
-        let type_name = plugin_name(&self.name)?;
+        plugin_name(&self.name)?;
+        let type_name = plugin_name(self.type_name.as_deref().unwrap_or(&self.name))?;
         if registry::names(kind).contains(&type_name.as_str()) {
             return Err(Error::spec(format!(
                 "a {kind} plugin named `{type_name}` is already registered (`deer list`): \
@@ -113,7 +131,12 @@ impl NewArgs {
                 folder.display()
             )));
         }
-        let files = crate_files(&self.name, &type_name, kind, &deer)?;
+        let features = if self.no_default_features {
+            Features::None
+        } else {
+            Features::Default
+        };
+        let files = crate_files(&self.name, &type_name, kind, features, &deer)?;
         write_atomically(&folder, &files)?;
         print_lines([
             format!(
@@ -354,11 +377,41 @@ fn profiles(deer: &Path) -> Result<String> {
     toml::to_string(&root).map_err(|e| Error::Other(e.to_string()))
 }
 
+/// Which of deer's features the crate builds against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Features {
+    /// deer's defaults: native MuJoCo envs and Python (gymnasium), linked into the binary.
+    Default,
+    /// None: the classic-control envs only, no MuJoCo or Python to set up or link.
+    None,
+}
+
+impl Features {
+    /// The `deer` dependency's line in `Cargo.toml`.
+    fn dependency(self, deer: &str) -> String {
+        match self {
+            Features::Default => format!("deer = {{ path = \"{deer}\" }}"),
+            Features::None => {
+                format!("deer = {{ path = \"{deer}\", default-features = false }}")
+            }
+        }
+    }
+
+    /// `build.rs`'s `mujoco` and `python` flags.
+    fn runtime(self) -> &'static str {
+        match self {
+            Features::Default => "true",
+            Features::None => "false",
+        }
+    }
+}
+
 /// Every file of the crate, by path inside it.
 fn crate_files(
     crate_name: &str,
     type_name: &str,
     kind: PluginKind,
+    features: Features,
     deer: &Path,
 ) -> Result<Vec<(PathBuf, String)>> {
     let deer_path = deer.to_string_lossy();
@@ -378,6 +431,13 @@ fn crate_files(
             "Delay",
             "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"{{name}}\"\n[encoder]\ntype = \"augmented\"\n{{sac}}",
         ),
+        PluginKind::Model => (
+            template::MODEL,
+            template::KIND_TEST,
+            "model",
+            "Model",
+            "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 2\n[encoder]\ntype = \"gru_seq2seq\"\n[encoder.pretrain]\nmax_delay = 2\n[encoder.pretrain.collect.env]\ntype = \"pendulum\"\n[[encoder.pretrain.collect.sources]]\npolicy = \"random\"\nepisodes = 3\n[encoder.pretrain.model]\ntype = \"{{name}}\"\nhidden = 8\n[encoder.pretrain.train]\nepochs = 2\nbatches_per_epoch = 5\nbatch_size = 16\n{{sac}}",
+        ),
         _ => (
             template::ENV,
             template::KIND_TEST,
@@ -389,6 +449,8 @@ fn crate_files(
     let fill = |text: &str| -> String {
         text.replace("{{spec}}", spec)
             .replace("{{sac}}", SMALL_SAC)
+            .replace("{{deer_dependency}}", &features.dependency(&deer_path))
+            .replace("{{runtime}}", features.runtime())
             .replace("{{deer}}", &deer_path)
             .replace("{{crate}}", crate_name)
             .replace("{{name}}", type_name)

@@ -33,7 +33,7 @@ pub struct RunArgs {
 
 impl RunArgs {
     /// Trains in a pool of `--threads` threads; exits 130 (as after SIGINT) when Ctrl-C
-    /// stopped the run early, and [`EXIT_STOPPED_AFTER`](crate::cli::EXIT_STOPPED_AFTER)
+    /// stopped the run early, and [`EXIT_STOPPED_AFTER`](super::training::EXIT_STOPPED_AFTER)
     /// when `--stop-after` did.
     pub fn execute(self) -> crate::Result<ExitCode> {
         let Self {

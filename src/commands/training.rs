@@ -6,7 +6,10 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::cli::EXIT_STOPPED_AFTER;
+/// The exit code of a run that `--stop-after` stopped (with a checkpoint to resume from):
+/// 75, `EX_TEMPFAIL` in `sysexits.h` ("try again later").
+pub const EXIT_STOPPED_AFTER: u8 = 75;
+
 use crate::run_dir::RunStatus;
 use crate::trainer::{RunOutcome, TrainOptions};
 use deer_run::output::{print_lines, to_stderr};

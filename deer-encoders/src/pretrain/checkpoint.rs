@@ -11,7 +11,8 @@ use deer_run::manifest;
 use deer_run::run_dir::RunDir;
 use serde::{Deserialize, Serialize};
 
-use crate::seq2seq_model::{ModelShape, ModelSpec, Seq2SeqModel};
+use crate::model_spec::ModelSpec;
+use crate::seq2seq_model::{ModelShape, Seq2SeqModel};
 use crate::state_normalization::StateNormalization;
 
 /// The checkpoint's weights file.

@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::ModelInfo;
 use super::fit::{PretrainSummary, fit};
 use crate::info_state_dataset::InfoStateDataset;
-use crate::seq2seq_model::{ModelShape, ModelSpec};
+use crate::model_spec::ModelSpec;
+use crate::seq2seq_model::ModelShape;
 
 /// The artifact kind of a pretrained checkpoint.
 pub const ARTIFACT_KIND: &str = "seq2seq";

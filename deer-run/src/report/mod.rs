@@ -21,7 +21,7 @@ mod table;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::run_dir::{RunStatus, Summary};
+use crate::run_dir::{RunStatus, Summary, group_of};
 use crate::sweep::Manifest;
 use deer_core::{Error, Result};
 
@@ -468,20 +468,6 @@ fn summaries(paths: &[PathBuf]) -> Result<(Vec<RunSummary>, Vec<String>)> {
     Ok((read, unreadable))
 }
 
-/// A run name without its seed, `pendulum__sac__const4` for `pendulum__sac__const4__s2`
-/// (or `..._s2-1`, the folder name of a second run of the same name).
-pub(crate) fn group_of(run_name: &str) -> &str {
-    let Some((group, seed)) = run_name.rsplit_once("__s") else {
-        return run_name;
-    };
-    let digits = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_digit());
-    let seed_ok = match seed.split_once('-') {
-        Some((seed, copy)) => digits(seed) && digits(copy),
-        None => digits(seed),
-    };
-    if seed_ok { group } else { run_name }
-}
-
 /// The normalization the `--random-return` and `--expert-return` flags give (both or none).
 pub fn normalization(random: Option<f64>, expert: Option<f64>) -> Result<Option<Normalization>> {
     match (random, expert) {
@@ -500,17 +486,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn seeds_group() {
-        assert_eq!(
-            group_of("pendulum__sac__const4__s12"),
-            "pendulum__sac__const4"
-        );
-        assert_eq!(
-            group_of("pendulum__sac__const4__s1-2"),
-            "pendulum__sac__const4"
-        );
-        assert_eq!(group_of("odd__name"), "odd__name");
-        assert_eq!(group_of("odd__sx"), "odd__sx");
+    fn labels_split() {
         assert_eq!(
             split_labels(&["a".into(), "b".into(), "c".into()], 1, "final return"),
             ("b".to_string(), "a / c".to_string())

@@ -214,7 +214,7 @@ impl Sweep {
                     )));
                 }
                 cells.push(Cell {
-                    labels: vec![("run".into(), crate::report::group_of(&name).to_string())],
+                    labels: vec![("run".into(), crate::run_dir::group_of(&name).to_string())],
                     name,
                     seed,
                     spec,

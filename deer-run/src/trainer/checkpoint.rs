@@ -8,8 +8,6 @@ use deer_core::agent::Metrics;
 use deer_core::{Agent, Encoder, Error, Result, files, state_file};
 use serde::{Deserialize, Serialize};
 
-use super::ENCODER_DIR;
-use super::run_loop::LoopState;
 use crate::manifest;
 use crate::run_dir::{EvalResult, RunDir};
 use crate::run_spec::RunSpec;
@@ -68,6 +66,8 @@ mod lossless_metrics {
     }
 }
 
+/// The encoder's subfolder of the checkpoint folder.
+pub const ENCODER_DIR: &str = "encoder";
 /// The file the trainer's counters go in, inside the checkpoint folder.
 const TRAINER_STATE_FILE: &str = "trainer_state.json";
 /// The resolved spec the checkpoint was taken with, inside the checkpoint folder.
@@ -202,10 +202,10 @@ pub(super) fn read_trainer_state(checkpoint: &Path) -> Result<TrainerState> {
 pub(super) fn save_checkpoint(
     agent: &dyn Agent,
     encoder: &dyn Encoder,
-    state: &LoopState,
+    run_dir: &RunDir,
+    spec_toml: &str,
     counters: &TrainerState,
 ) -> Result<()> {
-    let run_dir = &state.run_dir;
     let final_dir = run_dir.checkpoint_path();
     let tmp = final_dir.with_extension("tmp");
     files::remove_dir_if_present(&tmp)?;
@@ -217,7 +217,7 @@ pub(super) fn save_checkpoint(
     let state_path = tmp.join(TRAINER_STATE_FILE);
     std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
     let spec_path = tmp.join(CHECKPOINT_SPEC_FILE);
-    std::fs::write(&spec_path, &state.spec_toml).map_err(|e| Error::io(&spec_path, e))?;
+    std::fs::write(&spec_path, spec_toml).map_err(|e| Error::io(&spec_path, e))?;
     manifest::write(&tmp)?;
     files::sync_tree(&tmp)?;
     let resume_dir = run_dir.resume_path();

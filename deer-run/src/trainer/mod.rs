@@ -17,14 +17,14 @@
 //! [`resume`] continues such a checkpoint as if the run had never stopped.
 
 mod checkpoint;
+pub(crate) mod encode;
+mod options;
 mod run_loop;
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
 use deer_core::progress::Progress;
-use deer_core::{ArtifactStore, Error, Result};
+use deer_core::{Error, Result};
 
 use crate::metrics::{MetricsLen, MetricsWriter};
 use crate::offline_stage::observe_offline_data;
@@ -33,47 +33,10 @@ use crate::run_dir::{RunDir, RunStatus, Summary};
 use crate::run_spec::{RunComponents, RunSpec};
 pub(crate) use checkpoint::verify_checkpoint;
 use checkpoint::{TrainerState, resume_point};
-pub(crate) use run_loop::encode;
+pub use options::TrainOptions;
 use run_loop::{EpisodeStart, LoopState, run_loop, start_episode, stop_requested};
 
-/// The encoder's subfolder of the checkpoint folder.
-pub const ENCODER_DIR: &str = "encoder";
-
-/// Where a run writes, whether it shows progress, and how to stop it early.
-#[derive(Clone, Debug)]
-#[non_exhaustive]
-pub struct TrainOptions {
-    /// The folder run folders are created in (unused by [`resume`]).
-    pub runs_dir: PathBuf,
-    /// Show a progress bar (or plain progress lines when not on a terminal).
-    pub progress: bool,
-    /// When this flag becomes true (e.g. on Ctrl-C) the run finishes its current episode,
-    /// saves its checkpoint and records itself as interrupted.
-    pub stop: Option<Arc<AtomicBool>>,
-    /// Stop as on a stop request once this many steps have run in this session (e.g. to
-    /// train in chunks on a machine with a time limit).
-    pub stop_after: Option<u64>,
-    /// Train into exactly this folder (new, or empty) instead of a new one named after the
-    /// run under `runs_dir`: what a sweep's cells do, so their folders keep their names.
-    pub run_folder: Option<PathBuf>,
-    /// Where pipeline stages are cached (the encoder's, the `[offline]` data's and the
-    /// agent's offline stage); default [`ArtifactStore::from_env`].
-    pub artifacts: ArtifactStore,
-}
-
-impl TrainOptions {
-    /// Options writing under `runs_dir`, without progress output or a stop flag.
-    pub fn new(runs_dir: impl Into<PathBuf>) -> Self {
-        Self {
-            runs_dir: runs_dir.into(),
-            progress: false,
-            stop: None,
-            stop_after: None,
-            run_folder: None,
-            artifacts: ArtifactStore::from_env(),
-        }
-    }
-}
+pub use checkpoint::ENCODER_DIR;
 
 /// A finished run.
 #[derive(Clone, Debug)]
@@ -100,7 +63,7 @@ pub fn train(spec: &RunSpec, options: &TrainOptions) -> Result<RunOutcome> {
     let offline = match &spec.offline {
         // A panic in an agent's offline learning (a plugin's) fails the run as an error does.
         Some(offline) => Some(panic_boundary::catch("the offline data stage", || {
-            observe_offline_data(spec, offline, &mut components, options)
+            observe_offline_data(spec, offline, &mut components, &options.offline_stage())
         })?),
         None => None,
     };

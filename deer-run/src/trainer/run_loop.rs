@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::TrainOptions;
 use super::checkpoint::{TrainerState, save_checkpoint};
+use super::encode::encode;
 use crate::metrics::{MetricsLen, MetricsWriter};
 use crate::run_dir::{EvalResult, RunDir, RunStatus, Summary};
 use crate::run_spec::{RunComponents, RunSpec};
@@ -207,7 +208,13 @@ pub(super) fn run_loop(
         }
         if episode_ended && (checkpoint_pending || stopping || last) {
             let counters = state.snapshot(true, metrics.flushed_len()?);
-            save_checkpoint(agent.as_ref(), encoder.as_ref(), state, &counters)?;
+            save_checkpoint(
+                agent.as_ref(),
+                encoder.as_ref(),
+                &state.run_dir,
+                &state.spec_toml,
+                &counters,
+            )?;
             checkpoint_pending = false;
             // A stop asked for while saving is served at this episode end.
             stopping |= !last && stop_wanted(state);
@@ -220,7 +227,13 @@ pub(super) fn run_loop(
         }
         if last && !episode_ended {
             let counters = state.snapshot(false, metrics.flushed_len()?);
-            save_checkpoint(agent.as_ref(), encoder.as_ref(), state, &counters)?;
+            save_checkpoint(
+                agent.as_ref(),
+                encoder.as_ref(),
+                &state.run_dir,
+                &state.spec_toml,
+                &counters,
+            )?;
         }
         progress.update(
             step,
@@ -242,31 +255,6 @@ pub(super) fn run_loop(
         }
     }
     Ok(RunStatus::Completed)
-}
-
-/// Encodes `info`, checking that the encoder keeps its promised length and, when `finite`,
-/// that what it returns is finite (so the agent never trains on NaN).
-pub(crate) fn encode(
-    encoder: &mut dyn Encoder,
-    info: &InfoState,
-    finite: bool,
-) -> Result<Vec<f32>> {
-    let h = encoder.encode(info)?;
-    if h.len() != encoder.dim() {
-        return Err(Error::Other(format!(
-            "the encoder returned {} values but its dim() is {}",
-            h.len(),
-            encoder.dim()
-        )));
-    }
-    if finite && let Some(i) = h.iter().position(|v| !v.is_finite()) {
-        return Err(Error::Other(format!(
-            "the encoder returned {} at index {i} for the information state at time {} \
-             (its state from time {}); deer does not train on non-finite values",
-            h[i], info.time, info.state_time
-        )));
-    }
-    Ok(h)
 }
 
 /// Records an evaluation in the metrics, the progress output and the counters.

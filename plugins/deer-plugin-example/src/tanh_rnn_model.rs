@@ -1,7 +1,8 @@
 //! Model `tanh_rnn`: a seq2seq model of information states written on deer-nn's autodiff
-//! path (burn, through `deer::nn::burn`): a forward pass, `backward()` and Adam, with no
-//! gradient derived by hand. `deer pretrain` trains it and the `gru_seq2seq` encoder runs
-//! it, as they do the built-in GRU.
+//! path (burn, through `deer::nn::burn`): its forward passes and its online steps, as an
+//! `AutodiffSeq2Seq` that `deer::encoders::autodiff_model::AutodiffModel` runs (Adam,
+//! validation errors, weights files); no gradient derived by hand. `deer pretrain` trains
+//! it and the `gru_seq2seq` encoder runs it, as they do the built-in GRU.
 //!
 //! ```text
 //! h_0 = tanh(W_s s + b_s)                      the received state
@@ -18,20 +19,16 @@
 //! hidden = 32
 //! ```
 
-use std::path::Path;
-
 // burn as deer re-exports it: no burn dependency of our own to pin, and `burn::` in scope
 // for its derive macros (`#[derive(Module)]` expands to `burn::module::...` paths).
 use burn::module::Module;
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::tanh;
-use deer::encoders::autodiff_batch::{
-    BatchTensors, adam_step, masked_mse, nothing_to_predict, row_errors,
-};
+use deer::encoders::autodiff_batch::{BatchTensors, masked_mse};
+use deer::encoders::autodiff_model::{AutodiffModel, AutodiffSeq2Seq};
 use deer::encoders::{ModelShape, Seq2SeqModel, Seq2SeqModelSpec};
-use deer::nn::AdamSettings;
-use deer::nn::autodiff::{Adam, linear, matrix, params, plain_device, train_device, values};
+use deer::nn::autodiff::{linear, matrix, plain_device, train_device, values};
 use deer::nn::burn;
 use deer::nn::init::linear_bound;
 use deer::nn::seq2seq::Seq2SeqBatch;
@@ -83,13 +80,12 @@ impl Seq2SeqModelSpec for TanhRnnSpec {
             action: layer(action_dim, h),
             output: layer(h, state_dim),
         };
-        Ok(Box::new(TanhRnnModel {
+        Ok(Box::new(AutodiffModel::new(TanhRnnModel {
             net,
-            adam: Adam::default(),
             state_dim,
             action_dim,
             hidden: h,
-        }))
+        })))
     }
 
     fn label(&self) -> String {
@@ -137,10 +133,9 @@ impl TanhRnn {
     }
 }
 
-/// The model: the network on burn's autodiff device and its Adam.
+/// The model: the network on burn's autodiff device and its sizes.
 pub struct TanhRnnModel {
     net: TanhRnn,
-    adam: Adam,
     state_dim: usize,
     action_dim: usize,
     hidden: usize,
@@ -152,7 +147,18 @@ impl TanhRnnModel {
     }
 }
 
-impl Seq2SeqModel for TanhRnnModel {
+impl AutodiffSeq2Seq for TanhRnnModel {
+    type Net = TanhRnn;
+    const WEIGHTS_FORMAT: &'static str = WEIGHTS_FORMAT;
+
+    fn net(&self) -> &TanhRnn {
+        &self.net
+    }
+
+    fn set_net(&mut self, net: TanhRnn) {
+        self.net = net;
+    }
+
     fn state_dim(&self) -> usize {
         self.state_dim
     }
@@ -165,47 +171,28 @@ impl Seq2SeqModel for TanhRnnModel {
         self.hidden
     }
 
-    fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
-        Box::new(Self {
+    /// Each state decodes its own step: the teacher forcing `feed` does not apply.
+    fn training_loss(&self, batch: &Seq2SeqBatch, _feed: &[f32]) -> Result<Tensor<1>> {
+        let batch = BatchTensors::new(batch, None, &train_device())?;
+        Ok(masked_mse(self.net.predict(&batch), &batch))
+    }
+
+    fn validation_predictions(&self, batch: &Seq2SeqBatch) -> Result<Tensor<3>> {
+        let batch = BatchTensors::new(batch, None, &plain_device())?;
+        Ok(self.net.valid().predict(&batch))
+    }
+
+    fn fork(&self) -> Self {
+        Self {
             net: self.net.clone().fork(&train_device()),
-            adam: Adam::default(),
             state_dim: self.state_dim,
             action_dim: self.action_dim,
             hidden: self.hidden,
-        })
-    }
-
-    fn reset_optimizer(&mut self) {
-        self.adam = Adam::new(AdamSettings::default());
-    }
-
-    fn train_step(
-        &mut self,
-        batch: &Seq2SeqBatch,
-        _feed: &[f32],
-        lr: f64,
-        adam: &AdamSettings,
-    ) -> Result<f64> {
-        if nothing_to_predict(batch) {
-            return Ok(0.0);
         }
-        let batch = BatchTensors::new(batch, None, &train_device())?;
-        let loss = masked_mse(self.net.predict(&batch), &batch);
-        let (net, value) = adam_step(self.net.clone(), &mut self.adam, loss, lr, adam)?;
-        self.net = net;
-        Ok(value)
     }
 
-    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>> {
-        if nothing_to_predict(batch) {
-            return Ok(vec![0.0; batch.len()]);
-        }
-        let tensors = BatchTensors::new(batch, None, &plain_device())?;
-        Ok(row_errors(
-            &values(self.net.valid().predict(&tensors))?,
-            batch,
-        ))
-    }
+    /// The online steps keep nothing beside the states.
+    fn clear_online(&mut self) {}
 
     fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()> {
         states.clear();
@@ -225,14 +212,5 @@ impl Seq2SeqModel for TanhRnnModel {
     fn predict_last(&mut self, states: &[f32]) -> Result<Vec<f32>> {
         let last = Self::row(&states[states.len() - self.hidden..]);
         values(self.net.valid().output.forward(last))
-    }
-
-    fn save(&self, path: &Path) -> Result<()> {
-        params::save(&self.net, path, WEIGHTS_FORMAT)
-    }
-
-    fn load(&mut self, path: &Path) -> Result<()> {
-        self.net = params::load(self.net.clone(), path, WEIGHTS_FORMAT)?;
-        Ok(())
     }
 }

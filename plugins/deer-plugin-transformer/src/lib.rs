@@ -31,17 +31,12 @@
 
 pub mod network;
 
-use std::path::Path;
-
 use burn::module::Module;
 use burn::prelude::*;
-use deer::encoders::autodiff_batch::{
-    BatchTensors, OnlineInfoState, adam_step, masked_mse, nothing_to_predict, predict_slot,
-    row_errors,
-};
+use deer::encoders::autodiff_batch::{BatchTensors, OnlineInfoState, masked_mse, predict_slot};
+use deer::encoders::autodiff_model::{AutodiffModel, AutodiffSeq2Seq};
 use deer::encoders::{ModelShape, Seq2SeqModel, Seq2SeqModelSpec};
-use deer::nn::AdamSettings;
-use deer::nn::autodiff::{Adam, matrix, params, plain_device, train_device, values};
+use deer::nn::autodiff::{matrix, plain_device, train_device, values};
 use deer::nn::burn;
 use deer::nn::seq2seq::Seq2SeqBatch;
 use deer::{Error, Result};
@@ -130,7 +125,9 @@ impl Seq2SeqModelSpec for TransformerSpec {
         deer::MemoryEstimate::new()
             .floats("the transformer's parameters", params.saturating_mul(6))
             .check_fits("the transformer model", deer::memory::available_bytes())?;
-        Ok(Box::new(TransformerModel::new(self, shape, seed)))
+        Ok(Box::new(AutodiffModel::new(TransformerModel::new(
+            self, shape, seed,
+        ))))
     }
 
     fn label(&self) -> String {
@@ -160,11 +157,10 @@ fn key_bias(batch: &BatchTensors) -> Tensor<4> {
         .reshape([n, 1, 1, l + 2])
 }
 
-/// The model: the network on burn's autodiff device, its Adam, and the online information
-/// state.
+/// The model: the network on burn's autodiff device and the online information state (a
+/// `Seq2SeqModel` through `AutodiffModel`).
 pub struct TransformerModel {
     net: TransformerNet,
-    adam: Adam,
     shape: ModelShape,
     dim: usize,
     /// The information state last started.
@@ -172,8 +168,7 @@ pub struct TransformerModel {
 }
 
 impl TransformerModel {
-    /// A model of `spec`'s sizes for `shape`, its weights drawn from `seed`, with a fresh
-    /// optimiser.
+    /// A model of `spec`'s sizes for `shape`, its weights drawn from `seed`.
     pub fn new(spec: &TransformerSpec, shape: &ModelShape, seed: u64) -> Self {
         let sizes = NetSizes {
             state: shape.state_dim,
@@ -187,16 +182,10 @@ impl TransformerModel {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         Self {
             net: TransformerNet::init(&sizes, &mut rng, &train_device()),
-            adam: Adam::default(),
             shape: *shape,
             dim: spec.dim,
             info: OnlineInfoState::new(*shape),
         }
-    }
-
-    /// The network.
-    pub fn net(&self) -> &TransformerNet {
-        &self.net
     }
 
     /// The model with the network replaced (e.g. by one whose weights were set by name).
@@ -224,8 +213,8 @@ impl TransformerModel {
         Ok(())
     }
 
-    /// The loss of `batch` on the autodiff device (what [`Seq2SeqModel::train_step`]
-    /// steps on), the representations `[B, M]` and the predictions `[B, L, S]`.
+    /// The loss of `batch` on the autodiff device (what an optimiser step minimises), the
+    /// representations `[B, M]` and the predictions `[B, L, S]`.
     ///
     /// # Errors
     /// If the batch holds longer delays than the model was built for.
@@ -254,7 +243,18 @@ impl TransformerModel {
     }
 }
 
-impl Seq2SeqModel for TransformerModel {
+impl AutodiffSeq2Seq for TransformerModel {
+    type Net = TransformerNet;
+    const WEIGHTS_FORMAT: &'static str = WEIGHTS_FORMAT;
+
+    fn net(&self) -> &TransformerNet {
+        &self.net
+    }
+
+    fn set_net(&mut self, net: TransformerNet) {
+        self.net = net;
+    }
+
     fn state_dim(&self) -> usize {
         self.shape.state_dim
     }
@@ -267,45 +267,28 @@ impl Seq2SeqModel for TransformerModel {
         self.dim
     }
 
-    fn clone_model(&self) -> Box<dyn Seq2SeqModel> {
-        Box::new(Self {
+    /// The teacher forcing does not apply: every slot is predicted from the tokens alone.
+    fn training_loss(&self, batch: &Seq2SeqBatch, _feed: &[f32]) -> Result<Tensor<1>> {
+        self.loss(batch).map(|(loss, _, _)| loss)
+    }
+
+    fn validation_predictions(&self, batch: &Seq2SeqBatch) -> Result<Tensor<3>> {
+        self.check_delays(batch)?;
+        let tensors = BatchTensors::new(batch, None, &plain_device())?;
+        Ok(self.run(&self.net.valid(), &tensors).1)
+    }
+
+    fn fork(&self) -> Self {
+        Self {
             net: self.net.clone().fork(&train_device()),
-            adam: Adam::default(),
             shape: self.shape,
             dim: self.dim,
             info: OnlineInfoState::new(self.shape),
-        })
-    }
-
-    fn reset_optimizer(&mut self) {
-        self.adam = Adam::default();
-    }
-
-    /// The teacher forcing does not apply: every slot is predicted from the tokens alone.
-    fn train_step(
-        &mut self,
-        batch: &Seq2SeqBatch,
-        _feed: &[f32],
-        lr: f64,
-        adam: &AdamSettings,
-    ) -> Result<f64> {
-        if nothing_to_predict(batch) {
-            return Ok(0.0);
         }
-        let (loss, _, _) = self.loss(batch)?;
-        let (net, value) = adam_step(self.net.clone(), &mut self.adam, loss, lr, adam)?;
-        self.net = net;
-        Ok(value)
     }
 
-    fn row_errors(&mut self, batch: &Seq2SeqBatch) -> Result<Vec<f32>> {
-        if nothing_to_predict(batch) {
-            return Ok(vec![0.0; batch.len()]);
-        }
-        self.check_delays(batch)?;
-        let tensors = BatchTensors::new(batch, None, &plain_device())?;
-        let (_, predictions) = self.run(&self.net.valid(), &tensors);
-        Ok(row_errors(&values(predictions)?, batch))
+    fn clear_online(&mut self) {
+        self.info.clear();
     }
 
     fn start(&mut self, state: &[f32], states: &mut Vec<f32>) -> Result<()> {
@@ -330,15 +313,5 @@ impl Seq2SeqModel for TransformerModel {
             let last = matrix(last.to_vec(), 1, m, &plain_device());
             values(self.net.valid().predict(last))
         })
-    }
-
-    fn save(&self, path: &Path) -> Result<()> {
-        params::save(&self.net, path, WEIGHTS_FORMAT)
-    }
-
-    fn load(&mut self, path: &Path) -> Result<()> {
-        self.net = params::load(self.net.clone(), path, WEIGHTS_FORMAT)?;
-        self.info.clear();
-        Ok(())
     }
 }

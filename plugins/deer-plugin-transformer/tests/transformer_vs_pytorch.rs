@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
+use deer::encoders::autodiff_model::{AutodiffModel, AutodiffSeq2Seq};
 use deer::encoders::{ModelShape, Seq2SeqModel};
 use deer::nn::autodiff::{params, values};
 use deer::nn::fixture::{Fixture, assert_close};
@@ -78,7 +79,7 @@ fn the_training_pass_matches_pytorch() {
 #[test]
 fn validation_and_the_online_steps_match_pytorch() {
     let data = Fixture::read(&fixture("data.safetensors")).unwrap();
-    let mut model = model();
+    let mut model = AutodiffModel::new(model());
     let batch = batch(&data);
     let errors = model.row_errors(&batch).unwrap();
     assert_close(

@@ -3,8 +3,8 @@
 use crate::encoders::gru_model::bench::{
     PretrainShapes, encode_micros, gru_encoders, train_step_micros,
 };
+use crate::encoders::model_spec::DEFAULT_MODEL;
 use crate::encoders::seq2seq_encoder::Output;
-use crate::encoders::seq2seq_model::DEFAULT_MODEL;
 use crate::encoders::{ModelShape, ModelSpec, OnlinePrecision, Seq2SeqEncoder, Seq2SeqModel};
 use crate::registry::{self, PluginKind};
 use crate::torch_reference::{bench_mode_args, median_micros, unavailable};
