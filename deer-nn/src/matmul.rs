@@ -1,7 +1,8 @@
 //! [`matmul`]: `C = A·B` (or `C += A·B`) on plain `f32` slices, through the `gemm` crate
 //! (the same AVX-512 kernels burn's `flex` backend calls), with no allocation.
 //!
-//! This is deer's one module with `unsafe` code: `gemm` takes raw pointers and strides.
+//! One of the three places deer allows `unsafe` code (with `half_matrix.rs`' AVX2 kernel and
+//! deer-envs' MuJoCo log hook): `gemm` takes raw pointers and strides.
 //! [`MatRef`] and [`matmul`] check every shape and stride against the slices' lengths
 //! before the call, so the safe API cannot reach outside a slice.
 #![allow(unsafe_code)]

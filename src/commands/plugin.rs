@@ -452,6 +452,7 @@ fn crate_files(
             .replace("{{deer_dependency}}", &features.dependency(&deer_path))
             .replace("{{runtime}}", features.runtime())
             .replace("{{deer}}", &deer_path)
+            .replace("{{crate_snake}}", &crate_name.replace('-', "_"))
             .replace("{{crate}}", crate_name)
             .replace("{{name}}", type_name)
             .replace("{{Name}}", &type_name_for(type_name, kind_enum))

@@ -293,6 +293,44 @@ pub fn set_named<M: Module>(module: M, read: &mut ReadNamed<'_>) -> Result<M> {
     })
 }
 
+/// The names of `module`'s parameters to which `grads` gives no gradient, or one that is
+/// zero everywhere: a parameter the loss does not reach (a branch left out, a tensor
+/// detached by mistake, one of burn's lazily initialised parameters frozen before its first
+/// forward pass) never trains. A test of a module asserts this is empty after one
+/// `loss.backward()`.
+///
+/// # Errors
+/// If a gradient cannot be read.
+pub fn without_gradient<M: Module>(module: &M, grads: &Gradients) -> Result<Vec<String>> {
+    Ok(collect(module, Some(grads))?
+        .into_iter()
+        .filter(|e| e.values.iter().all(|&v| v == 0.0))
+        .map(|e| e.path)
+        .collect())
+}
+
+/// `module` with every float parameter drawn anew from `rng`, uniform in `±bound(name,
+/// dims)` (burn's shape of the parameter), in the order burn visits them: a seeded
+/// initialisation for any layer burn offers (`Conv1d`, `LayerNorm`, attention, …), whose own
+/// `init` draws from burn's global generator. For PyTorch's default of a linear or
+/// convolutional layer, `bound` is [`crate::init::linear_bound`] of the fan-in (a
+/// `Conv1d` weight `[out, in, kernel]`: `in · kernel`; its bias: the same).
+///
+/// # Errors
+/// If a parameter cannot be replaced.
+pub fn draw_uniform<M: Module, R: rand::Rng + ?Sized>(
+    module: M,
+    rng: &mut R,
+    bound: &mut dyn FnMut(&str, &[usize]) -> f32,
+) -> Result<M> {
+    replace(module, &mut |name, dims| {
+        let b = bound(name, dims);
+        let mut values = vec![0.0; dims.iter().product()];
+        crate::init::fill_uniform(&mut values, &mut [], b, rng);
+        Ok(values)
+    })
+}
+
 /// Writes `module`'s parameters to `path` ([`crate::weights`]' format, tagged `format`).
 pub fn save<M: Module>(module: &M, path: &Path, format: &str) -> Result<()> {
     weights::save(path, &named(module)?, format)
