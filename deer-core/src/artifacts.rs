@@ -117,12 +117,7 @@ impl ArtifactStore {
         let locks = self.root.join(LOCKS_DIR);
         std::fs::create_dir_all(&locks).map_err(|e| Error::io(&locks, e))?;
         let path = locks.join(format!("{key}.lock"));
-        let file = std::fs::File::options()
-            .create(true)
-            .write(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(|e| Error::io(&path, e))?;
+        let file = crate::files::open_lock(&path)?;
         match file.try_lock() {
             Ok(()) => return Ok(file),
             Err(std::fs::TryLockError::WouldBlock) => progress.println(&format!(

@@ -16,6 +16,27 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
+/// Creates `path` for writing; an error if it exists (a file deer writes once, from its
+/// start).
+pub fn create_new(path: &Path) -> Result<std::fs::File> {
+    std::fs::File::options()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .map_err(|e| Error::io(path, e))
+}
+
+/// Opens the lock file `path` (made if missing, never truncated), for an OS file lock
+/// (`File::try_lock`) that is released when the file is closed or the process ends.
+pub fn open_lock(path: &Path) -> Result<std::fs::File> {
+    std::fs::File::options()
+        .create(true)
+        .write(true)
+        .truncate(false)
+        .open(path)
+        .map_err(|e| Error::io(path, e))
+}
+
 /// Renames `from` to `to`; the error names both.
 pub fn rename(from: &Path, to: &Path) -> Result<()> {
     std::fs::rename(from, to).map_err(|e| {

@@ -17,7 +17,7 @@ pub fn write<T: Serialize>(path: &Path, state: &T) -> Result<()> {
     std::fs::write(path, json).map_err(|e| Error::io(path, e))
 }
 
-/// Reads the state that [`write`] wrote to `path`; JSON that does not parse as `T` is a
+/// Reads the state that [`write()`] wrote to `path`; JSON that does not parse as `T` is a
 /// [`corrupt`] checkpoint.
 pub fn read<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;

@@ -35,11 +35,7 @@ impl MetricsWriter {
     /// Creates `path` with its header, and the event file beside it (neither may exist
     /// yet).
     pub fn create(path: &Path) -> Result<Self> {
-        let file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(path)
-            .map_err(|e| Error::io(path, e))?;
+        let file = deer_core::files::create_new(path)?;
         let mut writer = Self {
             path: path.to_path_buf(),
             out: BufWriter::new(file),

@@ -34,7 +34,7 @@ pub(crate) fn observe_offline_data(
 ) -> Result<(OfflineCount, Metrics)> {
     let path = offline
         .source()
-        .path("[offline] ", &options.artifacts, options.progress)?;
+        .path("[offline] ", options.artifacts, options.progress)?;
     let data = Trajectories::load(&path)?;
     let finite = !spec.train.allow_non_finite;
     let RunComponents {
@@ -92,7 +92,7 @@ pub(crate) fn observe_offline_data(
     }
     let data_key = offline_data_key(spec, &data, encoder.parameters_fingerprint())?;
     let stage =
-        OfflineStage::new(&options.artifacts, &data_key, options.progress).with_stop(options.stop);
+        OfflineStage::new(options.artifacts, &data_key, options.progress).with_stop(options.stop);
     let learned = agent.learn_offline(&stage)?;
     Ok((count, learned))
 }

@@ -85,12 +85,7 @@ impl RunDir {
     /// processes never write one run: a second `deer resume` of a running run is an error.
     pub fn lock(&self) -> Result<std::fs::File> {
         let path = self.path.join("run.lock");
-        let file = std::fs::File::options()
-            .create(true)
-            .write(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(|e| Error::io(&path, e))?;
+        let file = deer_core::files::open_lock(&path)?;
         match file.try_lock() {
             Ok(()) => Ok(file),
             Err(std::fs::TryLockError::WouldBlock) => Err(Error::Other(format!(

@@ -68,11 +68,7 @@ pub struct EventWriter {
 impl EventWriter {
     /// Creates `path` (it must not exist) with its file-version event.
     pub fn create(path: &Path) -> Result<Self> {
-        let file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(path)
-            .map_err(|e| Error::io(path, e))?;
+        let file = deer_core::files::create_new(path)?;
         let mut writer = Self {
             path: path.to_path_buf(),
             out: BufWriter::new(file),

@@ -1,7 +1,7 @@
 //! `deer report` and `deer sweep`'s report: runs grouped over seeds, with their final eval
 //! returns and the paper's normalized score, `(R - R_random) / (R_expert - R_random)`, as
-//! a text table, the paper's table layout in Markdown and CSV ([`table`]), and learning
-//! curves and return-vs-value plots in PNG and SVG ([`plot`]).
+//! a text table, the paper's table layout in Markdown and CSV (`table.rs`), and learning
+//! curves and return-vs-value plots in PNG and SVG (`plot.rs`).
 //!
 //! `--at-step N` ([`ReturnAt::Step`]) takes each run's evaluation at step `N` instead of its
 //! last one, so runs of different budgets compare at one step (and a run still going counts

@@ -12,7 +12,7 @@ use crate::offline_stage::OfflineStageOptions;
 #[derive(Clone, Debug)]
 #[non_exhaustive]
 pub struct TrainOptions {
-    /// The folder run folders are created in (unused by [`resume`]).
+    /// The folder run folders are created in (unused by [`super::resume`]).
     pub runs_dir: PathBuf,
     /// Show a progress bar (or plain progress lines when not on a terminal).
     pub progress: bool,

@@ -207,14 +207,7 @@ pub(super) fn run_loop(
             }
         }
         if episode_ended && (checkpoint_pending || stopping || last) {
-            let counters = state.snapshot(true, metrics.flushed_len()?);
-            save_checkpoint(
-                agent.as_ref(),
-                encoder.as_ref(),
-                &state.run_dir,
-                &state.spec_toml,
-                &counters,
-            )?;
+            checkpoint(agent.as_ref(), encoder.as_ref(), state, metrics, true)?;
             checkpoint_pending = false;
             // A stop asked for while saving is served at this episode end.
             stopping |= !last && stop_wanted(state);
@@ -226,14 +219,7 @@ pub(super) fn run_loop(
             log_eval(result, state, metrics, progress)?;
         }
         if last && !episode_ended {
-            let counters = state.snapshot(false, metrics.flushed_len()?);
-            save_checkpoint(
-                agent.as_ref(),
-                encoder.as_ref(),
-                &state.run_dir,
-                &state.spec_toml,
-                &counters,
-            )?;
+            checkpoint(agent.as_ref(), encoder.as_ref(), state, metrics, false)?;
         }
         progress.update(
             step,
@@ -255,6 +241,19 @@ pub(super) fn run_loop(
         }
     }
     Ok(RunStatus::Completed)
+}
+
+/// Saves the checkpoint of the run as it stands, `at_episode_end` or not, with the
+/// metrics file's length now.
+fn checkpoint(
+    agent: &dyn Agent,
+    encoder: &dyn Encoder,
+    state: &LoopState,
+    metrics: &mut MetricsWriter,
+    at_episode_end: bool,
+) -> Result<()> {
+    let counters = state.snapshot(at_episode_end, metrics.flushed_len()?);
+    save_checkpoint(agent, encoder, &state.run_dir, &state.spec_toml, &counters)
 }
 
 /// Records an evaluation in the metrics, the progress output and the counters.
