@@ -1,8 +1,8 @@
 //! The `deer` facade is the one way plugins reach deer: every path it offered before the
 //! kernel and the run machinery became two crates still resolves (this file compiles only
 //! if they do), the paths that moved earlier still work as deprecated re-exports, and
-//! every plugin crate in the tree and the `deer plugin new` template depend on `deer`
-//! alone (with `deer-build` for their build scripts). CHANGELOG.md lists what moved.
+//! every plugin crate in the tree depends on `deer` alone (with `deer-build` for their
+//! build scripts), as does a crate `deer plugin new` writes. CHANGELOG.md lists what moved.
 
 #![allow(clippy::unwrap_used)] // tests fail loudly on purpose
 
@@ -67,24 +67,38 @@ fn deer_dependencies(manifest: &str) -> Vec<(String, String)> {
 }
 
 #[test]
-fn plugins_and_the_plugin_template_depend_on_the_facade_alone() {
+fn plugins_and_generated_plugins_depend_on_the_facade_alone() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut manifests = vec![root.join("templates/plugin/Cargo.toml.in")];
+    let mut manifests = Vec::new();
     for entry in std::fs::read_dir(root.join("plugins")).unwrap() {
         let manifest = entry.unwrap().path().join("Cargo.toml");
         if manifest.is_file() {
             manifests.push(manifest);
         }
     }
-    assert!(manifests.len() >= 4, "{manifests:?}");
+    assert!(manifests.len() >= 3, "{manifests:?}");
+    // What `deer plugin new` writes, with and without deer's default features.
+    let dir = tempfile::tempdir().unwrap();
+    for (name, extra) in [
+        ("with-defaults", None),
+        ("without", Some("--no-default-features")),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_deer"))
+            .args(["plugin", "new", name, "--agent"])
+            .args(extra)
+            .arg("--dir")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        manifests.push(dir.path().join(name).join("Cargo.toml"));
+    }
     for path in manifests {
-        // The template's placeholders are not TOML values; its dependency names are.
-        let text = std::fs::read_to_string(&path)
-            .unwrap()
-            .replace("{{profiles}}", "")
-            .replace("{{", "x")
-            .replace("}}", "x");
-        let deps = deer_dependencies(&text);
+        let deps = deer_dependencies(&std::fs::read_to_string(&path).unwrap());
         let expected = [
             ("dependencies".to_string(), "deer".to_string()),
             ("build-dependencies".to_string(), "deer-build".to_string()),
