@@ -63,7 +63,8 @@ pub struct EncoderContext {
     pub observation_space: BoxSpace,
     /// The env's action space.
     pub action_space: BoxSpace,
-    /// The most actions an information state can hold (`d_I + d_M`).
+    /// The most actions an information state can hold: the delay model's
+    /// [`crate::DelayModel::max_delay`] (`d_I + d_M` for random dropping).
     pub max_delay: usize,
     /// The encoder's own seed, from the run's seed tree (0 unless set with
     /// [`EncoderContext::with_seed`]).

@@ -171,7 +171,8 @@ proptest! {
 
     /// z stays in [d_I, d_I + d_M]; a received state is always s_{t-d_I}; the held
     /// state is the one received; the actions are exactly the last z taken; the reward
-    /// is r_{j-1} on receipt of s_j and repeated otherwise.
+    /// is r_j on receipt of s_j (the index env rewards step j with j) and repeated
+    /// otherwise.
     #[test]
     fn random_dropping_invariants(
         d_i in 0usize..5, d_m in 1usize..5, mu in 0.05f64..0.95, seed in any::<u64>()

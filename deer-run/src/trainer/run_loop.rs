@@ -277,8 +277,10 @@ fn log_eval(
     Ok(())
 }
 
-/// Runs the spec's deterministic evaluation episodes; the same seeds every time, so
-/// evaluations along a run are comparable.
+/// Runs the spec's deterministic evaluation episodes; the same seeds every time (the env's
+/// resets, and the delay model's generator reseeded once per evaluation), so evaluations
+/// along a run are comparable as long as the delay model keeps no state across episodes
+/// (the guide's contract).
 fn evaluate(
     spec: &RunSpec,
     env: &mut DelayedEnv,
