@@ -37,6 +37,19 @@ pub fn open_lock(path: &Path) -> Result<std::fs::File> {
         .map_err(|e| Error::io(path, e))
 }
 
+/// `file` (at `path`) cut back to its first `len` bytes and positioned at its end, for
+/// appending: how a resumed run drops what a file got after its checkpoint.
+pub fn cut_back(
+    file: std::fs::File,
+    path: &Path,
+    len: u64,
+) -> Result<std::io::BufWriter<std::fs::File>> {
+    file.set_len(len).map_err(|e| Error::io(path, e))?;
+    let mut out = std::io::BufWriter::new(file);
+    std::io::Seek::seek(&mut out, std::io::SeekFrom::End(0)).map_err(|e| Error::io(path, e))?;
+    Ok(out)
+}
+
 /// Renames `from` to `to`; the error names both.
 pub fn rename(from: &Path, to: &Path) -> Result<()> {
     std::fs::rename(from, to).map_err(|e| {

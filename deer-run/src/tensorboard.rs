@@ -105,9 +105,7 @@ impl EventWriter {
                 path.display()
             )));
         }
-        file.set_len(len).map_err(|e| Error::io(path, e))?;
-        let mut out = BufWriter::new(file);
-        std::io::Seek::seek(&mut out, std::io::SeekFrom::End(0)).map_err(|e| Error::io(path, e))?;
+        let out = deer_core::files::cut_back(file, path, len)?;
         Ok(Self {
             path: path.to_path_buf(),
             out,
