@@ -42,6 +42,17 @@ pub(super) enum Action {
     },
 }
 
+/// Whether a run folder's `spec.toml` (`held`) is the cell's resolved spec: the same text,
+/// or a text that resolves to it. A folder written by an older deer holds the spec as that
+/// deer resolved it (a field since renamed, `polyak` for `tau`, is still read under its
+/// old name), and is still the cell's run.
+fn same_spec(held: &str, resolved: &str) -> bool {
+    held == resolved
+        || crate::RunSpec::from_toml_str(held, "spec.toml")
+            .and_then(|spec| spec.to_toml())
+            .is_ok_and(|text| text == resolved)
+}
+
 impl CellState {
     /// The state of the run folder `run` of a cell whose resolved run spec is `spec`.
     pub fn of(run: &Path, spec: &str) -> Result<Self> {
@@ -57,7 +68,7 @@ impl CellState {
             return Ok(Self::Running);
         }
         if let Ok(held) = std::fs::read_to_string(run.join("spec.toml"))
-            && held != spec
+            && !same_spec(&held, spec)
         {
             return Ok(Self::Foreign);
         }
@@ -208,6 +219,19 @@ mod tests {
         assert_eq!(of(&run), CellState::Failed("boom".into()));
         std::fs::write(run.join("spec.toml"), "seed = 2\n").unwrap();
         assert_eq!(of(&run), CellState::Foreign);
+        // Written otherwise (as an older deer resolved it) but the same spec: the cell's.
+        let resolved = crate::RunSpec::from_toml_str("seed = 1\n[env]\ntype = \"index\"\n", "cell")
+            .unwrap()
+            .to_toml()
+            .unwrap();
+        let older = "# as an older deer wrote it\nseed   = 1\n\n[env]\ntype = 'index'\n";
+        std::fs::write(run.join("spec.toml"), older).unwrap();
+        assert_eq!(
+            CellState::of(&run, &resolved).unwrap(),
+            CellState::Failed("boom".into())
+        );
+        std::fs::write(run.join("spec.toml"), "seed = 2\n").unwrap();
+        assert_eq!(CellState::of(&run, &resolved).unwrap(), CellState::Foreign);
         assert!(matches!(CellState::Foreign.action(true), Action::Skip(_)));
         let old = move_aside(&run).unwrap();
         assert_eq!(old, dir.path().join("cell.old-1"));
