@@ -70,6 +70,12 @@ fn stages_are_built_once_and_reused_by_other_seeds_and_encoders() {
     std::fs::write(dir.path().join("deer.toml"), spec("gru_seq2seq", 1)).unwrap();
     std::fs::write(dir.path().join("deer2.toml"), spec("gru_seq2seq", 2)).unwrap();
     std::fs::write(dir.path().join("dolps.toml"), spec("predicted_state", 1)).unwrap();
+    // The encoder's name since it runs any model; `gru_seq2seq` is its former one.
+    std::fs::write(
+        dir.path().join("new-name.toml"),
+        spec("pretrained_seq2seq", 1),
+    )
+    .unwrap();
 
     // Before any run, check says what a run would build first.
     let out = deer(&["check", "deer.toml"], dir.path());
@@ -118,8 +124,9 @@ fn stages_are_built_once_and_reused_by_other_seeds_and_encoders() {
     let metrics = std::fs::read_to_string(seq2seq.join("metrics.csv")).unwrap();
     assert!(metrics.contains("pretrain/val_mse_d3"), "{metrics}");
 
-    // Another seed and the DOLPS encoder reuse every stage.
-    for spec in ["deer2.toml", "dolps.toml"] {
+    // Another seed, the DOLPS encoder and DEER's encoder under its new name reuse every
+    // stage.
+    for spec in ["deer2.toml", "dolps.toml", "new-name.toml"] {
         let out = deer(&["run", spec], dir.path());
         assert!(out.status.success(), "{spec}: {}", stderr(&out));
         let log = stderr(&out);
@@ -144,6 +151,12 @@ fn stages_are_built_once_and_reused_by_other_seeds_and_encoders() {
         stdout(&out).contains("encoder: gru_seq2seq (dim 8)"),
         "{}",
         stdout(&out)
+    );
+    // One encoder under two names: the same numbers, in runs named as each spec says.
+    let runs = dir.path().join("runs");
+    assert_eq!(
+        metrics_without_timings(&runs.join("pendulum__sac-pretrained_seq2seq__const2__s1")),
+        metrics_without_timings(&runs.join("pendulum__sac-gru_seq2seq__const2__s1"))
     );
 }
 
@@ -277,7 +290,7 @@ fn a_normalised_pretraining_keeps_its_statistics_and_probe_scores_each_represent
             .collect()
     };
     for label in [
-        "gru_seq2seq (DEER)",
+        "pretrained_seq2seq (DEER)",
         "predicted_state (DOLPS)",
         "predicted_state (DOLPS), as is",
         "augmented (SACAS)",

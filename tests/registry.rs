@@ -38,6 +38,7 @@ fn every_builtin_plugin_is_registered() {
                 "identity",
                 "online_seq2seq",
                 "predicted_state",
+                "pretrained_seq2seq",
             ],
         ),
         (

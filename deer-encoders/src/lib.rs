@@ -3,8 +3,9 @@
 //!
 //! * `augmented` ([`augmented`]): the augmented state of SACAS (received state +
 //!   zero-padded action slots).
-//! * `gru_seq2seq` and `predicted_state` ([`seq2seq_encoder`]): DEER's and DOLPS's
-//!   encoders over a pretrained seq2seq, frozen.
+//! * `pretrained_seq2seq` (also `gru_seq2seq`, its former name) and `predicted_state`
+//!   ([`seq2seq_encoder`]): DEER's and DOLPS's encoders over a pretrained seq2seq model,
+//!   frozen.
 //! * `online_seq2seq` ([`online_seq2seq`]): online-DEER, refit on the agent's own
 //!   interaction.
 //!
@@ -53,7 +54,8 @@ pub use augmented::{AugmentedEncoder, AugmentedEncoderSpec};
 pub use model_spec::ModelSpec;
 pub use online_seq2seq::OnlineSeq2SeqSpec;
 pub use seq2seq_encoder::{
-    GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq, Seq2SeqEncoder,
+    GruSeq2SeqEncoderSpec, PredictedStateEncoderSpec, PretrainedSeq2Seq,
+    PretrainedSeq2SeqEncoderSpec, Seq2SeqEncoder,
 };
 pub use seq2seq_model::{ModelShape, OnlinePrecision, Seq2SeqModel, Seq2SeqModelSpec};
 pub use state_normalization::StateNormalization;

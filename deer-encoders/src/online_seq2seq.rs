@@ -1,5 +1,5 @@
 //! `online_seq2seq`: online-DEER, the paper's ablation without offline data. The same
-//! seq2seq and representation as `gru_seq2seq`, randomly initialised, and refit every
+//! seq2seq and representation as `pretrained_seq2seq`, randomly initialised, and refit every
 //! `refit_every` training steps on the agent's own interaction.
 //!
 //! The data is what the agent sees: the states that arrive (late) and the actions it took

@@ -1,6 +1,7 @@
-//! The online encoders of a pretrained seq2seq, frozen: `gru_seq2seq` (DEER: the encoder's
-//! state after the last action, `h_{d+1}`) and `predicted_state` (DOLPS: the decoder's last
-//! predicted state, `ŝ_{t+d}`).
+//! The online encoders of a pretrained seq2seq model, frozen: `pretrained_seq2seq` (DEER:
+//! the encoder's state after the last action, `h_{d+1}`; also read as `gru_seq2seq`, its
+//! name from when the GRU was the only model) and `predicted_state` (DOLPS: the decoder's
+//! last predicted state, `ŝ_{t+d}`).
 //!
 //! A checkpoint pretrained with `normalize_states` standardises each received state with
 //! the statistics in its `model.toml` before the model sees it, and `predicted_state`
@@ -132,11 +133,22 @@ macro_rules! seq2seq_encoder_plugin {
 }
 
 seq2seq_encoder_plugin!(
-    /// DEER's encoder: the pretrained seq2seq's representation `h_{d+1}` (`K1` values).
+    /// DEER's encoder: the pretrained seq2seq model's representation `h_{d+1}` (`K1` values
+    /// for the GRU), any model the checkpoint names.
+    PretrainedSeq2SeqEncoderSpec,
+    "pretrained_seq2seq",
+    Output::Representation,
+    "DEER: a pretrained seq2seq model's representation of the info state (any `[model]`, the GRU `gru` by default; frozen; `checkpoint` or [encoder.pretrain])"
+);
+
+seq2seq_encoder_plugin!(
+    /// `pretrained_seq2seq` under its name from when the GRU was the only model: the same
+    /// encoder. A spec that says `gru_seq2seq` resolves, names its runs and keys its cached
+    /// stages as it always did.
     GruSeq2SeqEncoderSpec,
     "gru_seq2seq",
     Output::Representation,
-    "DEER: a pretrained seq2seq model's representation of the info state (any `[model]`, the GRU `gru` by default; frozen; `checkpoint` or [encoder.pretrain])"
+    "the former name of `pretrained_seq2seq` (DEER), kept: the same encoder, and specs that use it keep their run names and cached stages"
 );
 
 seq2seq_encoder_plugin!(

@@ -1,5 +1,5 @@
 //! The model a seq2seq encoder runs: [`Seq2SeqModel`], which `deer pretrain` and
-//! online-DEER's refits train and the `gru_seq2seq`, `predicted_state` and
+//! online-DEER's refits train and the `pretrained_seq2seq`, `predicted_state` and
 //! `online_seq2seq` encoders run; and [`Seq2SeqModelSpec`], the plugin that builds one (the
 //! `[model]` table of a pretraining spec, its `type` naming the plugin).
 //!

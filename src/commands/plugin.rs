@@ -436,7 +436,7 @@ fn crate_files(
             template::KIND_TEST,
             "model",
             "Model",
-            "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 2\n[encoder]\ntype = \"gru_seq2seq\"\n[encoder.pretrain]\nmax_delay = 2\n[encoder.pretrain.collect.env]\ntype = \"pendulum\"\n[[encoder.pretrain.collect.sources]]\npolicy = \"random\"\nepisodes = 3\n[encoder.pretrain.model]\ntype = \"{{name}}\"\nhidden = 8\n[encoder.pretrain.train]\nepochs = 2\nbatches_per_epoch = 5\nbatch_size = 16\n{{sac}}",
+            "[env]\ntype = \"pendulum\"\n[delay]\ntype = \"constant\"\ndelay = 2\n[encoder]\ntype = \"pretrained_seq2seq\"\n[encoder.pretrain]\nmax_delay = 2\n[encoder.pretrain.collect.env]\ntype = \"pendulum\"\n[[encoder.pretrain.collect.sources]]\npolicy = \"random\"\nepisodes = 3\n[encoder.pretrain.model]\ntype = \"{{name}}\"\nhidden = 8\n[encoder.pretrain.train]\nepochs = 2\nbatches_per_epoch = 5\nbatch_size = 16\n{{sac}}",
         ),
         _ => (
             template::ENV,

@@ -14,7 +14,8 @@ use deer_run::output::print_lines;
 #[derive(Debug, clap::Args)]
 pub struct ProbeArgs {
     /// A pretraining folder (`deer pretrain`, or a `seq2seq-*` artifact), or a run spec (its
-    /// encoder; a `gru_seq2seq` or `predicted_state` one probes its pretraining).
+    /// encoder; a `pretrained_seq2seq` (`gru_seq2seq`) or `predicted_state` one probes its
+    /// pretraining).
     source: PathBuf,
     /// A trajectory file (`deer collect`) whose every episode is held out, instead of the
     /// pretraining's held-out episodes (needed for an encoder without a pretraining).

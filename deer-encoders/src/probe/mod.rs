@@ -30,8 +30,8 @@ use ridge::{Ridge, r2_per_dim};
 
 /// One representation the probe scores.
 pub struct Representation {
-    /// What it is, e.g. `gru_seq2seq (DEER)`, or `gru_seq2seq over lstm_seq2seq` for
-    /// another model.
+    /// What it is, e.g. `pretrained_seq2seq (DEER)`, or `pretrained_seq2seq over
+    /// lstm_seq2seq` for another model.
     pub label: String,
     encoder: Box<dyn Encoder>,
     /// Whether it is itself an estimate of the current state (DOLPS's prediction, the
@@ -68,7 +68,7 @@ pub struct ProbeScores {
 /// and DOLPS's when the model is the paper's GRU, the model's name otherwise.
 fn seq2seq_label(output: Output, model: &str) -> String {
     let (encoder, method) = match output {
-        Output::Representation => ("gru_seq2seq", "DEER"),
+        Output::Representation => ("pretrained_seq2seq", "DEER"),
         Output::PredictedState => ("predicted_state", "DOLPS"),
     };
     if model == "gru" {
@@ -119,7 +119,10 @@ impl Probe {
             .get("type")
             .and_then(toml::Value::as_str)
             .unwrap_or("");
-        if matches!(name, "gru_seq2seq" | "predicted_state") {
+        if matches!(
+            name,
+            "pretrained_seq2seq" | "gru_seq2seq" | "predicted_state"
+        ) {
             let dir = checkpoint_of(&table, &store).map_err(|e| e.with_origin(&origin))?;
             return Self::of_checkpoint(&dir, dataset, Some(&spec), &store);
         }
