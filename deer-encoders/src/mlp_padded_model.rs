@@ -150,11 +150,11 @@ impl MlpPaddedModel {
         let device = train_device();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let width = spec.hidden.last().copied().unwrap_or(1);
-        let trunk = MlpConfig {
-            input: input_width(shape),
-            hidden: spec.hidden[..spec.hidden.len().saturating_sub(1)].to_vec(),
-            output: width,
-        };
+        let trunk = MlpConfig::new(
+            input_width(shape),
+            &spec.hidden[..spec.hidden.len().saturating_sub(1)],
+            width,
+        );
         let outputs = shape.max_delay * shape.state_dim;
         let net = PaddedMlp {
             trunk: Mlp::init(&trunk, &mut rng, &device),

@@ -45,11 +45,7 @@ impl Actor {
         device: &Device,
     ) -> Self {
         let width = hidden.last().copied().unwrap_or(input);
-        let trunk = MlpConfig {
-            input,
-            hidden: hidden[..hidden.len().saturating_sub(1)].to_vec(),
-            output: width,
-        };
+        let trunk = MlpConfig::new(input, &hidden[..hidden.len().saturating_sub(1)], width);
         Self {
             trunk: Mlp::init(&trunk, rng, device),
             mean: linear(width, actions, linear_bound(width), rng, device),
@@ -97,11 +93,7 @@ pub struct Critics {
 
 impl Critics {
     fn init<R: Rng + ?Sized>(input: usize, hidden: &[usize], rng: &mut R, device: &Device) -> Self {
-        let config = MlpConfig {
-            input,
-            hidden: hidden.to_vec(),
-            output: 1,
-        };
+        let config = MlpConfig::new(input, hidden, 1);
         Self {
             v1: Mlp::init(&config, rng, device),
             v2: Mlp::init(&config, rng, device),

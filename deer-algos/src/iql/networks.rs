@@ -40,11 +40,7 @@ impl GaussianPolicy {
         rng: &mut R,
         device: &Device,
     ) -> Self {
-        let config = MlpConfig {
-            input,
-            hidden: hidden.to_vec(),
-            output: actions,
-        };
+        let config = MlpConfig::new(input, hidden, actions);
         Self {
             net: Mlp::init_xavier(&config, rng, device),
             log_std: Param::from_tensor(Tensor::zeros([actions], device)),
@@ -87,11 +83,7 @@ impl ValueNet {
         rng: &mut R,
         device: &Device,
     ) -> Self {
-        let config = MlpConfig {
-            input,
-            hidden: hidden.to_vec(),
-            output: 1,
-        };
+        let config = MlpConfig::new(input, hidden, 1);
         Self {
             net: Mlp::init(&config, rng, device),
         }

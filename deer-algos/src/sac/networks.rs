@@ -92,18 +92,10 @@ impl Actor {
     ) -> Self {
         let width = hidden.last().copied().unwrap_or(obs_dim);
         let trunk = DenseMlp::init(
-            &MlpConfig {
-                input: obs_dim,
-                hidden: hidden[..hidden.len().saturating_sub(1)].to_vec(),
-                output: width,
-            },
+            &MlpConfig::new(obs_dim, &hidden[..hidden.len().saturating_sub(1)], width),
             rng,
         );
-        let head = MlpConfig {
-            input: width,
-            hidden: vec![],
-            output: action_dim,
-        };
+        let head = MlpConfig::new(width, &[], action_dim);
         let (mean, log_std) = (DenseMlp::init(&head, rng), DenseMlp::init(&head, rng));
         let mut sizes = trunk.sizes().to_vec();
         sizes.push(2 * action_dim);
@@ -290,11 +282,7 @@ impl TwinCritic {
         hidden: &[usize],
         rng: &mut R,
     ) -> Self {
-        let config = MlpConfig {
-            input: obs_dim + action_dim,
-            hidden: hidden.to_vec(),
-            output: 1,
-        };
+        let config = MlpConfig::new(obs_dim + action_dim, hidden, 1);
         let q1 = DenseMlp::init(&config, rng);
         let q2 = DenseMlp::init(&config, rng);
         Self { q: [q1, q2] }
