@@ -45,6 +45,12 @@ pub fn bench_mode_args(pairs: &[(&str, usize)]) -> Vec<String> {
         .collect()
 }
 
+/// [`bench_mode_args`]' name before (CHANGELOG.md).
+#[deprecated(since = "0.1.0", note = "renamed `bench_mode_args`")]
+pub fn bench_flags(pairs: &[(&str, usize)]) -> Vec<String> {
+    bench_mode_args(pairs)
+}
+
 /// [`script_args`]' name before (CHANGELOG.md).
 #[deprecated(since = "0.1.0", note = "renamed `script_args`")]
 pub fn flags(pairs: &[(&str, usize)]) -> Vec<String> {

@@ -39,10 +39,30 @@ fn the_paths_plugins_call_still_resolve() {
     let _: Option<deer::sweep_spec::Cell> = None;
     let _: Option<deer::report::Report> = None;
     let _: Option<deer::encoders::probe::Probe> = None;
+    // Moved within a crate, kept at the old path.
+    let _: Option<deer::encoders::seq2seq_model::ModelSpec> = None;
+    assert_eq!(deer::encoders::seq2seq_model::DEFAULT_MODEL, "gru");
 }
 
 /// `deer::encoders::nn`, the network toolkit's path before `deer::nn`, as a deprecated
 /// re-export of the same items.
+#[test]
+#[allow(deprecated)]
+fn renamed_functions_answer_under_their_old_names() {
+    let pairs = [("steps", 3)];
+    assert_eq!(
+        deer::torch_reference::flags(&pairs),
+        deer::torch_reference::script_args(&pairs)
+    );
+    assert_eq!(
+        deer::torch_reference::bench_flags(&pairs),
+        deer::torch_reference::bench_mode_args(&pairs)
+    );
+    let _: Option<deer::algos::dcac::memory::TrajectoryMemory> = None;
+    let _ = deer::algos::iql::agent_core::IqlCore::load;
+    let _: Option<deer::encoders::pretrained_encoder::Seq2SeqEncoder> = None;
+}
+
 #[test]
 #[allow(deprecated)]
 fn the_old_network_toolkit_path_is_the_new_one() {

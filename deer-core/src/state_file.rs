@@ -1,7 +1,8 @@
 //! The JSON state file of a checkpoint (an agent's `sac_state.json`, an encoder's
-//! `online_state.json`, the trainer's `trainer_state.json`): the small values beside the
-//! tensor files, written and read back with one wording of the error for a file that does
-//! not hold what it should.
+//! `online_state.json`): the small values beside the tensor files, written compact and
+//! read back with one wording of the error for a file that does not hold what it should.
+//! The trainer reads its `trainer_state.json` through [`read`] too (it writes it
+//! pretty-printed, as it always has).
 
 use std::fmt::Display;
 use std::path::Path;

@@ -167,6 +167,9 @@ pub trait Seq2SeqModelSpec: Debug + Send + Sync {
     fn clone_spec(&self) -> Box<dyn Seq2SeqModelSpec>;
 }
 
+/// The `[model]` table's path before it had a file of its own (plugins use it).
+pub use crate::model_spec::{DEFAULT_MODEL, ModelSpec};
+
 /// Checks that every registered model deserializes through typetag under its name (and
 /// so was linked in); returns the names that do not.
 pub fn check_registry() -> std::result::Result<(), Vec<String>> {

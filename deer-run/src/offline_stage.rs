@@ -13,9 +13,6 @@ use crate::offline_transitions::{OfflineCount, OfflineDataSpec, for_each_offline
 use crate::run_spec::{RunComponents, RunSpec};
 use crate::trainer::encode::encode;
 
-/// Replays the `[offline]` episodes through the run's delay process, encodes them with
-/// the run's encoder and hands each transition to the agent's
-/// [`Agent::observe_offline`] (the encoder does not learn from them).
 /// What the offline-data stage takes of a run's options.
 pub(crate) struct OfflineStageOptions<'a> {
     /// Where the data and the agent's offline stage are cached.
@@ -26,6 +23,10 @@ pub(crate) struct OfflineStageOptions<'a> {
     pub stop: Option<&'a AtomicBool>,
 }
 
+/// Replays the `[offline]` episodes through the run's delay process, encodes them with
+/// the run's encoder and hands each transition to the agent's
+/// [`Agent::observe_offline`](deer_core::Agent::observe_offline) (the encoder does not
+/// learn from them), then lets the agent learn from them offline.
 pub(crate) fn observe_offline_data(
     spec: &RunSpec,
     offline: &OfflineDataSpec,

@@ -126,10 +126,9 @@ impl RunDir {
 
     /// Writes `contents` to `path` atomically (a temporary file renamed over it), so a
     /// crash never leaves a half-written file in place of a good one.
+    /// (The same as [`deer_core::files::write_atomic`], which it calls.)
     pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, contents).map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        deer_core::files::write_atomic(path, contents)
     }
 
     /// Writes the summary.

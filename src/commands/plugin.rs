@@ -172,6 +172,7 @@ const RESERVED: &[&str] = &[
     "deer_encoders",
     "deer_envs",
     "deer_nn",
+    "deer_run",
     "do",
     "dyn",
     "else",
@@ -250,16 +251,54 @@ fn plugin_name(name: &str) -> Result<String> {
     }
 }
 
+/// The types the skeletons import: a generated type (`{{Name}}`, `{{Name}}Spec`,
+/// `{{Name}}Net`) must not take one of these names.
+const IMPORTED_TYPES: &[&str] = &[
+    "AgentContext",
+    "AgentSpec",
+    "ArtifactStore",
+    "AutodiffModel",
+    "AutodiffSeq2Seq",
+    "BatchTensors",
+    "BoxSpace",
+    "DelayEvent",
+    "DelayModel",
+    "DelaySpec",
+    "EncoderContext",
+    "EncoderSpec",
+    "EnvSpec",
+    "InfoState",
+    "ModelShape",
+    "PluginKind",
+    "ReplayBuffer",
+    "RunSpec",
+    "SeededRng",
+    "Seq2SeqBatch",
+    "Seq2SeqModel",
+    "Seq2SeqModelSpec",
+    "TimeLimit",
+    "TrainOptions",
+];
+
 /// The Rust name of the plugin's type: `snake` in CamelCase, with the kind's word after
 /// it unless it already ends so (`my_encoder` → `MyEncoder`, `smooth` → `SmoothEncoder`,
 /// `encoder` → `EncoderEncoder`), so it never takes the name of a trait the skeleton
-/// imports (`Encoder`, `EncoderSpec`, ...).
+/// imports (`Encoder`, `EncoderSpec`, ...); a name that would still meet an imported type
+/// (`autodiff` → `AutodiffModel`) gets `Plugin` before the kind's word.
 fn type_name_for(snake: &str, kind_word: &str) -> String {
     let camel = camel_case(snake);
-    if camel.len() > kind_word.len() && camel.ends_with(kind_word) {
-        camel
+    let name = if camel.len() > kind_word.len() && camel.ends_with(kind_word) {
+        camel.clone()
     } else {
-        camel + kind_word
+        camel.clone() + kind_word
+    };
+    let taken = ["", "Spec", "Net"]
+        .iter()
+        .any(|suffix| IMPORTED_TYPES.contains(&format!("{name}{suffix}").as_str()));
+    if taken {
+        format!("{camel}Plugin{kind_word}")
+    } else {
+        name
     }
 }
 
@@ -514,6 +553,12 @@ mod tests {
         assert_eq!(type_name_for("my_encoder", "Encoder"), "MyEncoder");
         assert_eq!(type_name_for("encoder", "Encoder"), "EncoderEncoder");
         assert_eq!(type_name_for("state", "Agent"), "StateAgent");
+        assert_eq!(type_name_for("autodiff", "Model"), "AutodiffPluginModel");
+        assert_eq!(type_name_for("seq2_seq", "Model"), "Seq2SeqPluginModel");
+        assert_eq!(
+            type_name_for("seq2_seq_model", "Model"),
+            "Seq2SeqModelPluginModel"
+        );
         for bad in [
             "",
             "My",

@@ -251,11 +251,16 @@ impl TrajectoryReplay {
             return Err(file.corrupt(&format!("not a replay of {slots} action slots")));
         }
         let n = file.shape("rewards")?.first().copied().unwrap_or(0);
-        if n > capacity {
-            return Err(file.corrupt(&format!(
-                "{n} transitions, more than the buffer_size {capacity}"
-            )));
-        }
+        // Saved oldest first, so the ring's next slot is `n` (or 0 when full); none when
+        // `n` exceeds the capacity (which the spec's bounds keep at least 1).
+        let ring = (capacity > 0)
+            .then(|| Ring::restored(capacity, n, n % capacity))
+            .flatten()
+            .ok_or_else(|| {
+                file.corrupt(&format!(
+                    "{n} transitions, more than the buffer_size {capacity}"
+                ))
+            })?;
         let mut replay = Self::new(capacity, width, slots)?;
         file.f32s_into("inputs", &[n, width], &mut replay.inputs[..n * width])?;
         file.f32s_into(
@@ -268,8 +273,7 @@ impl TrajectoryReplay {
         replay.ages[..2 * n].copy_from_slice(&ages);
         file.flags_into("terminated", &[n], &mut replay.terminated[..n])?;
         file.flags_into("last", &[n], &mut replay.last[..n])?;
-        replay.ring = Ring::restored(capacity, n, n % capacity)
-            .ok_or_else(|| file.corrupt(&format!("{n} transitions")))?;
+        replay.ring = ring;
         Ok(replay)
     }
 }

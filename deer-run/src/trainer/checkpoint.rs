@@ -197,7 +197,7 @@ pub(super) fn read_trainer_state(checkpoint: &Path) -> Result<TrainerState> {
 /// Writes the checkpoint (agent, encoder, the trainer's counters, the resolved spec, and
 /// last their hashes in [`manifest::MANIFEST_FILE`]) into `checkpoint.tmp`, syncs it to
 /// disk, then swaps it in: a crash leaves the previous checkpoint as `checkpoint` or,
-/// mid-swap, as `checkpoint.old` (where [`resume`] also looks); a first checkpoint that
+/// mid-swap, as `checkpoint.old` (where [`super::resume`] also looks); a first checkpoint that
 /// was complete but not yet swapped in stays usable as `checkpoint.tmp`.
 pub(super) fn save_checkpoint(
     agent: &dyn Agent,
